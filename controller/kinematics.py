@@ -1,0 +1,65 @@
+"""TCP Jacobian, pose and conditioning metrics.
+
+Twists and Jacobian rows are ordered ``[v; w]``: linear velocity of the TCP point
+[m/s] then angular velocity [rad/s], both expressed in world-aligned axes (the
+convention of ``mujoco.mj_jacSite``).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+from mink import SE3, SO3
+
+
+class JacobianMetrics(NamedTuple):
+    """Conditioning of the 6xN TCP Jacobian ``[jacp; jacr]`` (arm columns)."""
+
+    cond: float
+    """sigma_max / sigma_min (the Day 3 lab's ``np.linalg.cond(J_arm)``)."""
+    sigma_min: float
+    """Smallest singular value."""
+    manipulability: float
+    """Yoshikawa's measure sqrt(det(J J^T)) = product of singular values."""
+
+
+def jacobian_metrics(jac_world: np.ndarray) -> JacobianMetrics:
+    """Compute cond(J), sigma_min and manipulability from one SVD of ``jac_world``."""
+    sigma = np.linalg.svd(jac_world, compute_uv=False)
+    s_min = float(sigma[-1])
+    cond = float(sigma[0] / s_min) if s_min > 0.0 else float("inf")
+    return JacobianMetrics(cond, s_min, float(np.prod(sigma)))
+
+
+def tcp_jacobian(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    site_id: int,
+    dof_idx: np.ndarray,
+    jac_full: np.ndarray | None = None,
+) -> np.ndarray:
+    """World-aligned TCP Jacobian ``[jacp; jacr]`` restricted to the arm, shape (6, n_arm).
+
+    ``data`` must hold up-to-date kinematics (``mj_kinematics`` and ``mj_comPos``).
+    ``jac_full`` is an optional (6, nv) scratch buffer.
+    """
+    if jac_full is None:
+        jac_full = np.empty((6, model.nv))
+    mujoco.mj_jacSite(model, data, jac_full[:3], jac_full[3:], site_id)
+    return jac_full[:, dof_idx]
+
+
+def site_pose(data: mujoco.MjData, site_id: int) -> SE3:
+    """Pose ``T_world_site`` of a site from up-to-date kinematics."""
+    rotation = SO3.from_matrix(data.site_xmat[site_id].reshape(3, 3))
+    return SE3.from_rotation_and_translation(rotation, data.site_xpos[site_id].copy())
+
+
+def pose_error_world(T_world_target: SE3, T_world_tcp: SE3) -> np.ndarray:
+    """World-aligned error twist ``[p_target - p_tcp; log(R_target R_tcp^T)]`` (6,)."""
+    e = np.empty(6)
+    e[:3] = T_world_target.translation() - T_world_tcp.translation()
+    e[3:] = (T_world_target.rotation() @ T_world_tcp.rotation().inverse()).log()
+    return e

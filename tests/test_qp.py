@@ -1,0 +1,88 @@
+import mink
+import numpy as np
+import pytest
+
+from controller import DLSController, InvalidParameterError, QPController, Status
+from controller.qp_backends import QPBackend
+
+DT = 1 / 60
+
+
+def _offset_target(ctrl, dp, dw):
+    from mink import SE3, SO3
+
+    T = ctrl.T_world_tcp
+    return SE3.from_rotation_and_translation(
+        SO3.exp(np.asarray(dw)) @ T.rotation(), T.translation() + np.asarray(dp)
+    )
+
+
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_unconstrained_qp_equals_closed_form_dls(panda, solver):
+    """No limits, no posture, lm_damping 0: QP step == J^T (J J^T + d I)^-1 (-e)."""
+    d = 0.05**2
+    ctrl = QPController(panda, solver=solver, posture_cost=0.0, lm_damping=0.0, damping=d)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = panda.q_home.copy()
+        q[panda.qpos_idx] = rng.uniform(panda.q_min + 0.3, panda.q_max - 0.3)
+        ctrl.reset(q)
+        ctrl.frame_task.set_target(
+            _offset_target(ctrl, rng.normal(0, 0.01, 3), rng.normal(0, 0.02, 3))
+        )
+        problem = mink.build_ik(
+            ctrl.configuration, ctrl.tasks, DT, damping=d, limits=[], constraints=ctrl.constraints
+        )
+        x = ctrl.backend.solve(problem)
+        jac = ctrl.frame_task.compute_jacobian(ctrl.configuration)[:, panda.dof_idx]
+        err = ctrl.frame_task.compute_error(ctrl.configuration)
+        dq_dls = jac.T @ np.linalg.solve(jac @ jac.T + d * np.eye(6), -err)
+        tol = 1e-8 if solver == "daqp" else 1e-6
+        np.testing.assert_allclose(x[panda.dof_idx], dq_dls, atol=tol, rtol=0)
+        np.testing.assert_allclose(x[7:], 0.0, atol=tol)  # fingers frozen
+
+
+def test_world_frame_dls_controller_agrees_with_qp_for_small_errors(panda):
+    """World-aligned DLS (mj_jacSite) and mink's body-frame QP give the same step."""
+    d = 0.05**2
+    qp = QPController(panda, posture_cost=0.0, lm_damping=0.0, damping=d, limits=[])
+    dls = DLSController(panda, damping=0.05)
+    twist = np.array([0.05, -0.03, 0.02, 0.1, -0.2, 0.15])
+    r_qp = qp.step(twist, DT)
+    r_dls = dls.step(twist, DT)
+    # Differences are second order in the (one-step, ~1 mm) error: jlog vs identity.
+    np.testing.assert_allclose(r_qp.qdot, r_dls.qdot, atol=2e-3 * np.abs(r_dls.qdot).max())
+
+
+def test_qp_failure_is_a_safe_hold(panda):
+    class Broken(QPBackend):
+        def __init__(self):
+            self.name = "broken"
+
+        def solve(self, problem):
+            raise RuntimeError("solver crashed")
+
+    ctrl = QPController(panda)
+    ctrl.backend = Broken()
+    q0 = ctrl.q
+    r = ctrl.step(np.array([0.1, 0, 0, 0, 0, 0]), DT)
+    assert r.status is Status.QP_FAILED
+    np.testing.assert_array_equal(r.qdot, 0.0)
+    np.testing.assert_array_equal(r.q, q0)
+    assert np.isfinite(r.cond)
+
+
+def test_unknown_solver_lists_available(panda):
+    with pytest.raises(InvalidParameterError, match="available"):
+        QPController(panda, solver="no_such_solver")
+
+
+@pytest.mark.parametrize("bad", [{"damping": -1.0}, {"lm_damping": -0.1}, {"posture_cost": np.nan}])
+def test_negative_or_nan_parameters_rejected(panda, bad):
+    with pytest.raises(InvalidParameterError):
+        QPController(panda, **bad)
+
+
+def test_negative_dls_damping_rejected(panda):
+    with pytest.raises(InvalidParameterError, match="lambda"):
+        DLSController(panda, damping=-0.05)

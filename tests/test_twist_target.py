@@ -1,0 +1,59 @@
+import numpy as np
+import pytest
+from mink import SE3, SO3
+
+from controller import InvalidParameterError
+from tasks import Leash, TwistTarget
+
+DT = 1 / 60
+
+
+def _pose(p, w=(0.0, 0.0, 0.0)):
+    return SE3.from_rotation_and_translation(SO3.exp(np.array(w)), np.array(p, float))
+
+
+def test_integrates_translation_and_rotation_separately():
+    target = TwistTarget(Leash(max_distance=10.0, max_angle=10.0))
+    start = _pose([0.3, 0.0, 0.5], [0.1, 0.2, 0.3])
+    target.reset(start)
+    for _ in range(120):  # 2 s of pure rotation, TCP assumed to follow
+        T = target.advance(np.array([0, 0, 0, 0.0, 0.0, 0.5]), DT, target.T_world_target)
+    np.testing.assert_allclose(T.translation(), start.translation(), atol=1e-12)
+    R_rel = T.rotation() @ start.rotation().inverse()
+    np.testing.assert_allclose(R_rel.log(), [0, 0, 1.0], atol=1e-9)  # about the world z axis
+    for _ in range(60):  # 1 s of pure translation
+        T2 = target.advance(np.array([0.1, -0.2, 0.05, 0, 0, 0]), DT, target.T_world_target)
+    np.testing.assert_allclose(T2.translation() - T.translation(), [0.1, -0.2, 0.05], atol=1e-12)
+    np.testing.assert_allclose((T2.rotation() @ T.rotation().inverse()).log(), 0, atol=1e-12)
+
+
+def test_leash_bounds_backlog_but_not_this_steps_increment():
+    leash = Leash(max_distance=0.01, max_angle=0.05)
+    target = TwistTarget(leash)
+    stuck = _pose([0.3, 0.0, 0.5])
+    target.reset(stuck)
+    v = np.array([0.15, 0, 0, 0, 0, 0.5])
+    for _ in range(300):  # the TCP never moves: the target must not wind up
+        T = target.advance(v, DT, stuck)
+    dist = np.linalg.norm(T.translation() - stuck.translation())
+    angle = np.linalg.norm((T.rotation() @ stuck.rotation().inverse()).log())
+    assert dist <= leash.max_distance + 0.15 * DT + 1e-12
+    assert dist > leash.max_distance  # the step's own increment is kept
+    assert angle <= leash.max_angle + 0.5 * DT + 1e-12
+    assert target.pull_in(stuck)
+    assert np.linalg.norm(target.T_world_target.translation() - stuck.translation()) <= 0.01 + 1e-12
+
+
+def test_reset_to_current_pose():
+    target = TwistTarget()
+    target.reset(_pose([0, 0, 0]))
+    target.advance(np.array([0.1, 0, 0, 0, 0, 0]), DT, _pose([0, 0, 0]))
+    here = _pose([0.5, 0.1, 0.2], [0, 0.3, 0])
+    target.reset(here)
+    np.testing.assert_allclose(target.T_world_target.as_matrix(), here.as_matrix())
+    assert not target.pull_in(here)
+
+
+def test_invalid_leash():
+    with pytest.raises(InvalidParameterError):
+        Leash(max_distance=-1.0)
