@@ -98,6 +98,38 @@ class Controller(abc.ABC):
     def _on_reset(self) -> None:
         """Hook for subclasses to clear per-run state (warm starts, previous velocity)."""
 
+    def set_gripper(self, finger_qpos: float) -> None:
+        """Set the finger joints' position [m] (they are not moved by the IK)."""
+        idx = self.robot.gripper_qpos_idx
+        if len(idx):
+            q = self.configuration.q.copy()
+            q[idx] = finger_qpos
+            self.configuration.update(q)
+
+    def move_toward(self, q_goal: np.ndarray, dt: float, speed_fraction: float = 0.3) -> StepResult:
+        """Move the arm joints straight toward ``q_goal`` at <= speed_fraction * v_max.
+
+        Used to return home smoothly; the target follows the TCP so tracking resumes
+        without a jump. Status ``HOMING`` until the goal is reached.
+        """
+        t0 = time.perf_counter()
+        robot = self.robot
+        jac_world = self.tcp_jacobian()
+        q = self.configuration.q.copy()
+        dt = min(float(dt), self.max_dt) if np.isfinite(dt) and dt > 0 else 0.0
+        step_max = speed_fraction * robot.v_max * dt
+        dq_arm = np.clip(q_goal[robot.qpos_idx] - q[robot.qpos_idx], -step_max, step_max)
+        q[robot.qpos_idx] += dq_arm
+        self.configuration.update(q)
+        self.target.reset(self.T_world_tcp)
+        qdot = np.zeros(robot.model.nv)
+        if dt > 0:
+            qdot[robot.dof_idx] = dq_arm / dt
+        done = bool(np.all(np.abs(dq_arm) < 1e-9))
+        return self._result(
+            qdot, dt, Status.TRACKING if done else Status.HOMING, jac_world, np.zeros(6), False, t0
+        )
+
     def tcp_jacobian(self) -> np.ndarray:
         """World-aligned TCP Jacobian [jacp; jacr] at the current q, shape (6, n_arm)."""
         return tcp_jacobian(

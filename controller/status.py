@@ -19,6 +19,7 @@ class Status(str, Enum):
     COMMAND_TIMEOUT = "command timed out"
     QP_FAILED = "QP failed (safe hold)"
     INVALID_COMMAND = "invalid command (safe hold)"
+    HOMING = "returning home"
 
     def __str__(self) -> str:
         return self.value

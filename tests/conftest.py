@@ -22,3 +22,40 @@ def panda():
     from controller import load_robot
 
     return load_robot("panda")
+
+
+def _start_xvfb():
+    import shutil
+    import subprocess
+    import time
+
+    if not (shutil.which("Xvfb") and shutil.which("xdotool")):
+        return None, "Xvfb or xdotool is not installed (apt-get install xvfb xdotool)"
+    for number in range(90, 110):
+        if pathlib.Path(f"/tmp/.X{number}-lock").exists():
+            continue
+        proc = subprocess.Popen(
+            ["Xvfb", f":{number}", "-screen", "0", "1280x800x24", "+extension", "RECORD"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        for _ in range(50):
+            if pathlib.Path(f"/tmp/.X11-unix/X{number}").exists():
+                return (proc, f":{number}"), None
+            if proc.poll() is not None:
+                break
+            time.sleep(0.1)
+        proc.kill()
+    return None, "Xvfb could not be started"
+
+
+@pytest.fixture(scope="session")
+def xdisplay():
+    """A fresh Xvfb display (with RECORD for pynput); skips with a reason if none starts."""
+    started, reason = _start_xvfb()
+    if started is None:
+        pytest.skip(reason)
+    proc, display = started
+    yield display
+    proc.terminate()
+    proc.wait(timeout=5)

@@ -1,0 +1,98 @@
+"""Keyboard input through pynput: a held-keys set and a queue of presses.
+
+The pynput callbacks only record intent; the control loop reads a snapshot each
+tick. ``pynput`` is imported in :meth:`KeyboardInput.start` only: importing it
+without a display raises.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+
+from controller.exceptions import TeleopIKError
+
+
+class KeyboardUnavailableError(TeleopIKError):
+    """pynput cannot read the keyboard (no display, no permission)."""
+
+
+def key_token(key: Any) -> str | None:
+    """Normalise a pynput key (``KeyCode`` with ``.char`` or ``Key`` with ``.name``)."""
+    char = getattr(key, "char", None)
+    if char:
+        return char.lower()
+    name = getattr(key, "name", None)
+    return name or None
+
+
+class KeyboardInput:
+    """Thread-safe record of held keys and presses from pynput callbacks."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._held: set[str] = set()
+        self._pressed: list[str] = []
+        self._listener: Any = None
+        self.last_event_time = time.monotonic()
+
+    # pynput callbacks (listener thread): record only.
+    def on_press(self, key: Any) -> None:
+        """Pynput press callback."""
+        token = key_token(key)
+        if token is None:
+            return
+        with self._lock:
+            if token not in self._held:
+                self._pressed.append(token)
+            self._held.add(token)
+            self.last_event_time = time.monotonic()
+
+    def on_release(self, key: Any) -> None:
+        """Pynput release callback."""
+        token = key_token(key)
+        if token is None:
+            return
+        with self._lock:
+            self._held.discard(token)
+            self.last_event_time = time.monotonic()
+
+    def snapshot(self) -> tuple[frozenset[str], list[str]]:
+        """Held keys now, and the keys pressed since the last snapshot."""
+        with self._lock:
+            pressed, self._pressed = self._pressed, []
+            return frozenset(self._held), pressed
+
+    @property
+    def alive(self) -> bool:
+        """True while the listener thread runs (always True if never started)."""
+        return self._listener is None or bool(self._listener.is_alive())
+
+    def start(self) -> None:
+        """Start the pynput listener; raise KeyboardUnavailableError if it cannot read keys."""
+        try:
+            from pynput import keyboard
+        except Exception as exc:
+            raise KeyboardUnavailableError(
+                f"pynput cannot read the keyboard ({str(exc).splitlines()[0]}); on Linux start "
+                "an X display (or Xvfb with +extension RECORD), on macOS allow the terminal in "
+                "Settings > Privacy > Accessibility, or run headless: python -m teleop --script day3"
+            ) from None
+        listener = keyboard.Listener(on_press=self.on_press, on_release=self.on_release)
+        listener.start()
+        try:
+            listener.wait()
+        except Exception as exc:
+            raise KeyboardUnavailableError(f"pynput listener failed to start: {exc}") from None
+        if getattr(listener, "IS_TRUSTED", True) is False:
+            raise KeyboardUnavailableError(
+                "pynput is not trusted to read keys: allow this terminal in Settings > Privacy "
+                "> Accessibility, or run headless: python -m teleop --script day3"
+            )
+        self._listener = listener
+
+    def stop(self) -> None:
+        """Stop the listener."""
+        if self._listener is not None:
+            self._listener.stop()

@@ -1,0 +1,89 @@
+"""What the IK output drives: a kinematic copy of the model, or a physics simulation."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from controller.exceptions import InvalidParameterError
+from controller.robot import Robot
+
+GRIPPER_SPEED = 0.1
+"""Finger speed when opening or closing [m/s]."""
+
+
+class Plant:
+    """The displayed/simulated robot state.
+
+    ``kinematic``: write the IK's qpos and ``mj_forward`` (the Day 3 lab's loop).
+    ``physics``: send the IK's joint positions to the model's position actuators and
+    ``mj_step`` for the tick's duration.
+    """
+
+    def __init__(self, robot: Robot, mode: str = "kinematic"):
+        if mode not in ("kinematic", "physics"):
+            raise InvalidParameterError(f"sim mode must be kinematic or physics, got {mode!r}")
+        self.robot = robot
+        self.mode = mode
+        self.model = robot.model
+        self.data = mujoco.MjData(robot.model)
+        self.data.qpos[:] = robot.q_home
+        self.gripper_qpos = robot.gripper_open
+        self._arm_actuators = self._find_arm_actuators() if mode == "physics" else None
+        if self._arm_actuators is not None:
+            self.data.ctrl[self._arm_actuators] = robot.q_home[robot.qpos_idx]
+        mujoco.mj_forward(self.model, self.data)
+
+    def _find_arm_actuators(self) -> np.ndarray:
+        m = self.model
+        ids = []
+        for jname in self.robot.arm_joints:
+            jid = m.joint(jname).id
+            match = [
+                a
+                for a in range(m.nu)
+                if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+                and m.actuator_trnid[a, 0] == jid
+                and m.actuator_biasprm[a, 1] < 0  # position servo: bias = -kp * q
+            ]
+            if not match:
+                raise InvalidParameterError(
+                    f"--sim physics needs a position actuator on {jname} of {self.robot.name}; "
+                    "use --sim kinematic"
+                )
+            ids.append(match[0])
+        return np.array(ids)
+
+    def reset(self, q: np.ndarray) -> None:
+        """Put the plant at configuration ``q`` at rest."""
+        self.data.qpos[:] = q
+        self.data.qvel[:] = 0.0
+        if self._arm_actuators is not None:
+            self.data.ctrl[self._arm_actuators] = q[self.robot.qpos_idx]
+        mujoco.mj_forward(self.model, self.data)
+
+    def move_gripper(self, closed: bool, dt: float) -> float:
+        """Move the fingers toward open/closed at GRIPPER_SPEED; return finger qpos [m]."""
+        goal = 0.0 if closed else self.robot.gripper_open
+        step = GRIPPER_SPEED * dt
+        self.gripper_qpos += float(np.clip(goal - self.gripper_qpos, -step, step))
+        return self.gripper_qpos
+
+    def apply(self, q: np.ndarray, dt: float, gripper_closed: bool) -> None:
+        """Drive the plant to the IK configuration ``q`` over ``dt`` [s]."""
+        robot = self.robot
+        if self._arm_actuators is None:
+            self.data.qpos[:] = q
+            mujoco.mj_forward(self.model, self.data)
+            return
+        self.data.ctrl[self._arm_actuators] = q[robot.qpos_idx]
+        if robot.gripper_actuator_id is not None:
+            lo, hi = self.model.actuator_ctrlrange[robot.gripper_actuator_id]
+            self.data.ctrl[robot.gripper_actuator_id] = lo if gripper_closed else hi
+        n_sub = max(1, round(dt / self.model.opt.timestep))
+        mujoco.mj_step(self.model, self.data, nstep=n_sub)
+
+    @property
+    def q_measured(self) -> np.ndarray:
+        """The plant's joint positions (nq,)."""
+        return self.data.qpos.copy()

@@ -1,0 +1,87 @@
+"""Scripted command streams (headless sessions) and replay of session logs.
+
+A script is a list of :class:`ScriptTick`, one per control tick. A tick either
+holds keys (mapped to a twist like the keyboard is) or gives the world twist
+directly, and may fire actions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .keymap import Action
+from .session_log import LoadedLog
+
+
+@dataclass(frozen=True)
+class ScriptTick:
+    """Input for one tick."""
+
+    held: tuple[str, ...] = ()
+    twist: np.ndarray | None = None
+    """World twist [m/s, rad/s]; if given it replaces the held keys' twist."""
+    actions: tuple[Action, ...] = ()
+
+
+def hold(keys: tuple[str, ...], seconds: float, rate: float) -> list[ScriptTick]:
+    """Hold keys for a duration [s]."""
+    return [ScriptTick(held=keys) for _ in range(round(seconds * rate))]
+
+
+def press(action: Action) -> list[ScriptTick]:
+    """Fire one action on a tick with no keys held."""
+    return [ScriptTick(actions=(action,))]
+
+
+def circle(
+    rate: float, radius: float = 0.08, period: float = 5.0, loops: int = 2
+) -> list[ScriptTick]:
+    """A smooth circle in the y-z plane in front of the robot, after 1 s still.
+
+    Speed ``2 pi radius / period`` (0.10 m/s by default); starts and ends at the start pose.
+    """
+    omega = 2 * np.pi / period
+    ticks = hold((), 1.0, rate)
+    n = round(loops * period * rate)
+    for k in range(n):
+        t = k / rate
+        v = radius * omega * np.array([0.0, -np.sin(omega * t), np.cos(omega * t)])
+        ticks.append(ScriptTick(twist=np.r_[v, 0.0, 0.0, 0.0]))
+    return ticks
+
+
+def stretch(rate: float) -> list[ScriptTick]:
+    """The Day 3 lab's spike recipe: hold W to full extension, then an orientation key."""
+    return (
+        hold(("w",), 5.5, rate)
+        + hold(("up",), 2.0, rate)
+        + hold(("left",), 1.5, rate)
+        + hold((), 0.5, rate)
+        + hold(("s",), 2.5, rate)
+    )
+
+
+def day3(rate: float) -> list[ScriptTick]:
+    """About 30 s: a circle, the stretch, then return home (the lab's session)."""
+    return circle(rate) + stretch(rate) + press(Action.HOME) + hold((), 7.0, rate)
+
+
+SCRIPTS: dict[str, Callable[[float], list[ScriptTick]]] = {
+    "circle": circle,
+    "stretch": stretch,
+    "day3": day3,
+}
+
+
+def from_log(log: LoadedLog) -> list[ScriptTick]:
+    """Replay a session log: the logged world twists and actions, tick by tick."""
+    a = log.arrays
+    ticks = []
+    for held, twist, actions in zip(a["held"], a["twist_cmd"], a["actions"], strict=True):
+        acts = tuple(Action(x) for x in str(actions).split("+") if x)
+        keys = tuple(k for k in str(held).split("+") if k)
+        ticks.append(ScriptTick(held=keys, twist=np.array(twist, dtype=float), actions=acts))
+    return ticks

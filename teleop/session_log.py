@@ -1,0 +1,157 @@
+"""Session logs: every tick of a teleop or scripted run, replayable.
+
+Format (``.npz``, read with ``allow_pickle=False``, so a crafted file cannot run
+code): one array per field below, each with N rows (one per tick), and ``meta``, a
+JSON string with ``format`` = "safe-teleop-session", ``version``, ``robot``,
+``rate`` [Hz], ``dt`` [s], ``sim``, the controller settings and how the session ended.
+
+Fields: ``t`` [s] (control time, tick * dt); ``wall`` [s] (wall-clock since start); ``held`` (held key tokens joined by "+"); ``actions`` (actions
+this tick joined by "+"); ``twist_cmd`` (N,6) the commanded twist in world axes
+before clipping [m/s, rad/s]; ``twist_applied`` (N,6); ``q`` (N,nq); ``qdot`` (N,nv);
+``q_plant`` (N,nq) the simulated robot (equal to ``q`` in kinematic mode);
+``tcp_pos`` (N,3) [m]; ``tcp_quat`` (N,4) wxyz; ``target_pos``; ``target_quat``;
+``cond``; ``sigma_min``; ``manipulability``; ``pos_error`` [m]; ``rot_error`` [rad];
+``limit_margin`` [rad]; ``vel_ratio``; ``solve_time`` [s]; ``controller``;
+``status``; ``speed_scale``; ``frame`` ("world" or "tool").
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import zipfile
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from controller.exceptions import SessionLogError
+
+FORMAT = "safe-teleop-session"
+VERSION = 1
+SUFFIX = ".npz"
+
+STRING_FIELDS = ("held", "actions", "controller", "status", "frame")
+FLOAT_FIELDS = {
+    "t": (),
+    "wall": (),
+    "twist_cmd": (6,),
+    "twist_applied": (6,),
+    "tcp_pos": (3,),
+    "tcp_quat": (4,),
+    "target_pos": (3,),
+    "target_quat": (4,),
+    "cond": (),
+    "sigma_min": (),
+    "manipulability": (),
+    "pos_error": (),
+    "rot_error": (),
+    "limit_margin": (),
+    "vel_ratio": (),
+    "solve_time": (),
+    "speed_scale": (),
+}
+JOINT_FIELDS = ("q", "qdot", "q_plant")
+
+
+def with_suffix(path: str | pathlib.Path) -> pathlib.Path:
+    """The log path, with ``.npz`` added if it has no extension."""
+    path = pathlib.Path(path)
+    return path if path.suffix else path.with_suffix(SUFFIX)
+
+
+class SessionLog:
+    """Rows appended tick by tick; saved as one ``.npz``."""
+
+    def __init__(self, meta: dict[str, Any]):
+        self.meta = dict(meta, format=FORMAT, version=VERSION)
+        self.rows: list[dict[str, Any]] = []
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def append(self, row: dict[str, Any]) -> None:
+        """Add one tick (a dict with every field)."""
+        self.rows.append(row)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The fields as stacked arrays."""
+        out: dict[str, np.ndarray] = {}
+        for name in STRING_FIELDS:
+            out[name] = np.array([r[name] for r in self.rows], dtype=str)
+        for name, shape in FLOAT_FIELDS.items():
+            out[name] = np.array([r[name] for r in self.rows], dtype=float).reshape(-1, *shape)
+        for name in JOINT_FIELDS:
+            out[name] = np.array([r[name] for r in self.rows], dtype=float)
+        return out
+
+    def save(self, path: str | pathlib.Path) -> pathlib.Path:
+        """Write the log; return the path written (``.npz`` added if no extension)."""
+        path = with_suffix(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez_compressed(tmp, meta=np.array(json.dumps(self.meta)), **self.arrays())
+        tmp.replace(path)
+        return path
+
+
+@dataclass(frozen=True)
+class LoadedLog:
+    """A validated session log."""
+
+    meta: dict[str, Any]
+    arrays: dict[str, np.ndarray]
+
+    def __len__(self) -> int:
+        return len(self.arrays["t"])
+
+
+def load_log(path: str | pathlib.Path, robot: str | None = None) -> LoadedLog:
+    """Read and validate a session log.
+
+    Raises:
+        SessionLogError: missing, truncated, malformed, of another format version,
+            or (if ``robot`` is given) recorded on another robot.
+
+    """
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise SessionLogError(f"session log {str(path)!r} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            data = {k: npz[k] for k in npz.files}
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
+        raise SessionLogError(
+            f"{path} is not a readable session log (truncated or not .npz: {exc})"
+        ) from None
+    try:
+        meta = json.loads(str(data.pop("meta")))
+    except (KeyError, json.JSONDecodeError):
+        raise SessionLogError(f"{path} has no valid 'meta' record: not a session log") from None
+    if meta.get("format") != FORMAT:
+        raise SessionLogError(f"{path} is not a {FORMAT} log (format {meta.get('format')!r})")
+    if meta.get("version") != VERSION:
+        raise SessionLogError(
+            f"{path} is format version {meta.get('version')!r}; this program reads version {VERSION}"
+        )
+    if robot is not None and meta.get("robot") != robot:
+        raise SessionLogError(
+            f"{path} was recorded on robot {meta.get('robot')!r}, not {robot!r}: "
+            f"pass --robot {meta.get('robot')}"
+        )
+    required = (*STRING_FIELDS, *FLOAT_FIELDS, *JOINT_FIELDS)
+    missing = [f for f in required if f not in data]
+    if missing:
+        raise SessionLogError(f"{path} lacks fields {', '.join(missing)}")
+    n = len(data["t"])
+    if n == 0:
+        raise SessionLogError(f"{path} holds no ticks")
+    for name in required:
+        arr = data[name]
+        if len(arr) != n:
+            raise SessionLogError(f"{path}: field {name!r} has {len(arr)} rows, expected {n}")
+        if name in FLOAT_FIELDS and arr.shape[1:] != FLOAT_FIELDS[name]:
+            raise SessionLogError(f"{path}: field {name!r} has shape {arr.shape}")
+        if name in FLOAT_FIELDS and not np.issubdtype(arr.dtype, np.floating):
+            raise SessionLogError(f"{path}: field {name!r} is not numeric")
+    return LoadedLog(meta, data)

@@ -1,0 +1,161 @@
+"""The teleop command line, headless: scripts, outputs, errors."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from teleop.app import main
+from teleop.session_log import load_log
+
+
+def run_cli(*args, env=None, timeout=120):
+    env = dict(os.environ if env is None else env)
+    return subprocess.run(
+        [sys.executable, "-m", "teleop", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
+
+
+def test_headless_day3_script_writes_log_plot_and_summary(tmp_path, capsys):
+    code = main(
+        [
+            "--script",
+            "day3",
+            "--controller",
+            "dls",
+            "--log",
+            str(tmp_path / "s"),
+            "--plot",
+            str(tmp_path / "c.png"),
+        ]
+    )
+    out = capsys.readouterr().out
+    assert code == 0
+    assert (tmp_path / "c.png").stat().st_size > 10_000
+    log = load_log(tmp_path / "s.npz")
+    assert 29.0 < log.arrays["t"][-1] + 1 / 60 <= 30.5  # the lab's ~30 s
+    max_line = [ln for ln in out.splitlines() if ln.startswith("Max condition number reached: ")]
+    above_line = [
+        ln for ln in out.splitlines() if ln.startswith("Time spent above threshold (cond > 500): ")
+    ]
+    assert max_line and above_line
+    assert float(max_line[0].split(": ")[1]) == pytest.approx(log.arrays["cond"].max(), rel=1e-3)
+    assert float(above_line[0].split(": ")[1].rstrip(" s")) > 1.0  # DLS spikes past 500
+
+
+def test_replay_of_a_log_reproduces_it(tmp_path, capsys):
+    assert (
+        main(
+            ["--script", "stretch", "--log", str(tmp_path / "a"), "--plot", str(tmp_path / "a.png")]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "--script",
+                str(tmp_path / "a.npz"),
+                "--log",
+                str(tmp_path / "b"),
+                "--plot",
+                str(tmp_path / "b.png"),
+            ]
+        )
+        == 0
+    )
+    a, b = load_log(tmp_path / "a.npz"), load_log(tmp_path / "b.npz")
+    np.testing.assert_array_equal(a.arrays["q"], b.arrays["q"])
+
+
+def test_duration_and_physics_mode(tmp_path):
+    assert (
+        main(
+            [
+                "--script",
+                "circle",
+                "--duration",
+                "2",
+                "--sim",
+                "physics",
+                "--log",
+                str(tmp_path / "p"),
+                "--plot",
+                str(tmp_path / "p.png"),
+            ]
+        )
+        == 0
+    )
+    log = load_log(tmp_path / "p.npz")
+    assert len(log) == 120
+    # The position servos follow the IK's joint targets closely.
+    err = np.abs(log.arrays["q_plant"][:, :7] - log.arrays["q"][:, :7]).max()
+    assert err < 0.05
+
+
+def test_record_writes_a_video(tmp_path):
+    video = tmp_path / "clip.mp4"
+    r = run_cli(
+        "--script",
+        "circle",
+        "--duration",
+        "0.5",
+        "--record",
+        str(video),
+        "--log",
+        str(tmp_path / "r"),
+        "--plot",
+        str(tmp_path / "r.png"),
+        env={**os.environ, "MUJOCO_GL": "egl"},
+    )
+    assert r.returncode == 0, r.stderr
+    assert video.stat().st_size > 5_000
+    assert "recording clip.mp4" in r.stderr  # the progress bar
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--rate", "0"],
+        ["--rate", "nan"],
+        ["--damping", "-1"],
+        ["--controller", "ik"],
+        ["--solver", "nosuch"],
+        ["--duration", "-3"],
+        ["--sim", "fast"],
+    ],
+)
+def test_invalid_cli_values_exit_2(args):
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    assert exc.value.code == 2
+
+
+def test_unknown_script_and_bad_log_are_one_line_errors(tmp_path):
+    r = run_cli("--script", "dance")
+    assert r.returncode == 1 and "unknown script 'dance'" in r.stderr
+    assert "Traceback" not in r.stderr
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"garbage")
+    r = run_cli("--script", str(bad))
+    assert r.returncode == 1 and "not a readable session log" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_no_display_says_what_to_do():
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    r = run_cli(env=env)
+    assert r.returncode == 1
+    assert "no display" in r.stderr and "--script day3" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_missing_model_is_a_one_line_error(tmp_path):
+    r = run_cli("--script", "circle", env={**os.environ, "MENAGERIE_ROOT": str(tmp_path)})
+    assert r.returncode == 1 and "MENAGERIE_ROOT" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1

@@ -1,0 +1,117 @@
+"""End to end in a real window: Xvfb, the passive viewer, pynput, keys from xdotool."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from teleop.session_log import load_log
+
+pytestmark = pytest.mark.display
+
+
+class App:
+    """``python -m teleop`` in a real X window, driven by xdotool."""
+
+    def __init__(self, display, tmp_path, *extra):
+        self.env = {**os.environ, "DISPLAY": display}
+        self.env.pop("MUJOCO_GL", None)
+        self.log = tmp_path / "session.npz"
+        self.plot = tmp_path / "cond.png"
+        self.proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "teleop",
+                "--log",
+                str(self.log),
+                "--plot",
+                str(self.plot),
+                "--duration",
+                "60",
+                *extra,
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=self.env,
+        )
+        line = ""
+        deadline = time.monotonic() + 60
+        while "Teleop ready" not in line:
+            line = self.proc.stdout.readline()
+            if not line and self.proc.poll() is not None:
+                pytest.fail(f"teleop exited early: {self.proc.stderr.read()}")
+            assert time.monotonic() < deadline, "teleop did not start"
+        out = self.xdo("search", "--sync", "--name", "MuJoCo")
+        self.window = out.split()[-1]
+        self.xdo("windowactivate", "--sync", self.window, check=False)
+        self.xdo("windowfocus", "--sync", self.window, check=False)
+        time.sleep(1.5)  # let the loop run a few ticks at rest
+
+    def xdo(self, *args, check=True):
+        r = subprocess.run(
+            ["xdotool", *args], env=self.env, capture_output=True, text=True, timeout=30
+        )
+        if check:
+            assert r.returncode == 0, r.stderr
+        return r.stdout
+
+    def hold(self, key, seconds):
+        self.xdo("keydown", key)
+        time.sleep(seconds)
+        self.xdo("keyup", key)
+        time.sleep(0.4)
+
+    def finish(self, timeout=30):
+        out, err = self.proc.communicate(timeout=timeout)
+        return self.proc.returncode, out, err
+
+
+def _moved_while(log, key, axis):
+    a = log.arrays
+    held = np.array([key in h.split("+") for h in a["held"]])
+    idx = np.flatnonzero(held)
+    assert len(idx) > 10, f"{key!r} was held for only {len(idx)} ticks"
+    start, end = idx[0], min(idx[-1] + 5, len(held) - 1)
+    moved = a["tcp_pos"][end] - a["tcp_pos"][start]
+    expected = held.sum() * log.meta["dt"] * 0.15
+    return moved, expected
+
+
+def test_keys_move_the_arm_and_esc_writes_everything(xdisplay, tmp_path):
+    app = App(xdisplay, tmp_path)
+    app.hold("w", 1.0)
+    app.hold("q", 0.7)
+    app.xdo("key", "Escape")
+    code, out, err = app.finish()
+    assert code == 0, err
+    assert "Max condition number reached:" in out and "Session ended: esc" in out
+    assert app.plot.stat().st_size > 10_000
+    log = load_log(app.log)
+    moved, expected = _moved_while(log, "w", 0)
+    assert moved[0] == pytest.approx(expected, rel=0.1, abs=0.003)
+    assert abs(moved[1]) < 0.003 and abs(moved[2]) < 0.003
+    moved, expected = _moved_while(log, "q", 2)
+    assert moved[2] == pytest.approx(expected, rel=0.1, abs=0.003)
+    # The viewer saw W and Q (its wireframe / camera-frame shortcuts) and was put back.
+    assert log.meta["viewer_flags_end"] == log.meta["viewer_flags_start"]
+    assert log.meta["viewer_flag_restores"] >= 1
+    # The loop ran at its 60 Hz on the wall clock (a real rate limiter, not free-running).
+    rate = 1.0 / np.median(np.diff(log.arrays["wall"]))
+    assert 50.0 < rate < 63.0, f"loop ran at {rate:.1f} Hz"
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_signals_still_write_log_and_figure(xdisplay, tmp_path, sig, code):
+    app = App(xdisplay, tmp_path)
+    app.hold("a", 0.5)
+    app.proc.send_signal(sig)
+    rc, out, err = app.finish()
+    assert rc == code, err
+    assert app.plot.exists() and load_log(app.log).arrays["held"].size > 10
+    assert "Max condition number reached:" in out
