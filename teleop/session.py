@@ -42,6 +42,7 @@ class Session:
         plant: Plant | None = None,
         speeds: Speeds | None = None,
         meta: dict | None = None,
+        q_start: np.ndarray | None = None,
     ):
         self.robot = robot
         self.controllers = controllers
@@ -55,9 +56,10 @@ class Session:
         self.log = SessionLog(
             dict(meta or {}, robot=robot.name, rate=rate, dt=self.dt, sim=self.plant.mode)
         )
+        q_start = robot.q_home if q_start is None else np.asarray(q_start, float)
         for ctrl in controllers.values():
-            ctrl.reset(robot.q_home)
-        self.plant.reset(robot.q_home)
+            ctrl.reset(q_start)
+        self.plant.reset(q_start)
 
     @property
     def controller(self) -> Controller:

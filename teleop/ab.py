@@ -1,0 +1,196 @@
+"""``python -m teleop.ab``: QP vs closed-form DLS on identical command streams.
+
+Both controllers start from the same configuration and receive the identical twist
+at every tick (asserted from the traces); kinematic simulation by default. Writes
+``ab_<scenario>.png`` per scenario, ``ab_summary.md`` / ``.csv`` and ``ab_overview.png``
+to ``--out`` (default ``figures/``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+
+import numpy as np
+from tqdm import tqdm
+
+from controller import DLSController, QPController, Robot, TeleopIKError, load_robot
+
+from .ab_metrics import RunSummary, summarize
+from .ab_report import plot_overview, plot_scenario, write_tables
+from .app import _non_negative, _rate
+from .plant import Plant
+from .scenarios import SCENARIO_NAMES, Scenario, build_scenarios
+from .scripts import from_log
+from .session import Session
+from .session_log import load_log
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The A/B command line (these flag names are a stable interface)."""
+    import qpsolvers
+
+    p = argparse.ArgumentParser(
+        prog="python -m teleop.ab",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    src = p.add_mutually_exclusive_group()
+    src.add_argument(
+        "--scenario",
+        default="all",
+        help=f"NAME[,NAME...] or all; names: {', '.join(SCENARIO_NAMES)}",
+    )
+    src.add_argument("--log", default=None, help="replay a teleop session log instead")
+    p.add_argument("--out", default="figures", help="output folder (default figures/)")
+    p.add_argument("--robot", choices=["panda", "iiwa14"], default="panda")
+    p.add_argument("--rate", type=_rate, default=60.0)
+    p.add_argument("--sim", choices=["kinematic", "physics"], default="kinematic")
+    p.add_argument("--solver", choices=sorted(qpsolvers.available_solvers), default="daqp")
+    p.add_argument(
+        "--damping",
+        type=_non_negative,
+        default=0.05,
+        help="DLS lambda; the QP uses lambda^2 as mink damping (default 0.05)",
+    )
+    p.add_argument("--lm-damping", type=_non_negative, default=1.0, help="QP FrameTask LM damping")
+    p.add_argument("--posture-cost", type=_non_negative, default=1e-2, help="QP posture cost")
+    p.add_argument(
+        "--dls-nullspace",
+        type=_non_negative,
+        default=0.0,
+        metavar="K",
+        help="DLS null-space posture gain k [1/s] (default 0: off)",
+    )
+    p.add_argument("--dls-clip", action="store_true", help="clip DLS joints to their limits")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    return p
+
+
+def make_pair(robot: Robot, args: argparse.Namespace) -> dict:
+    """The two controllers to compare, with the same lambda equivalent."""
+    return {
+        "qp": QPController(
+            robot,
+            solver=args.solver,
+            damping=args.damping**2,
+            lm_damping=args.lm_damping,
+            posture_cost=args.posture_cost,
+        ),
+        "dls": DLSController(
+            robot,
+            damping=args.damping,
+            nullspace_gain=args.dls_nullspace,
+            clip_to_limits=args.dls_clip,
+        ),
+    }
+
+
+def labels_for(args: argparse.Namespace) -> dict[str, str]:
+    """Legend labels stating each controller's settings."""
+    dls = f"DLS (lambda={args.damping:g}"
+    if args.dls_nullspace:
+        dls += f", null-space k={args.dls_nullspace:g}"
+    if args.dls_clip:
+        dls += ", clipped"
+    return {
+        "qp": f"QP {args.solver} (damping={args.damping**2:g}, lm={args.lm_damping:g})",
+        "dls": dls + ")",
+    }
+
+
+def run_one(robot: Robot, controller, scenario: Scenario, rate: float, sim: str) -> dict:
+    """Run one controller through a scenario; return the trace arrays."""
+    name = controller.name
+    session = Session(
+        robot,
+        {name: controller},
+        name,
+        rate=rate,
+        plant=Plant(robot, sim),
+        q_start=scenario.q_start(robot),
+    )
+    for tick in scenario.ticks:
+        session.tick(tick.held, (), tick.twist)  # actions (switch/home/...) are not replayed
+    return session.log.arrays()
+
+
+def run_ab(
+    robot: Robot, scenarios: list[Scenario], args: argparse.Namespace, out: pathlib.Path
+) -> list[RunSummary]:
+    """Every scenario through both controllers; figures and tables into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    labels = labels_for(args)
+    rows: list[RunSummary] = []
+    total = len(scenarios) * 2
+    with tqdm(total=total, desc="A/B", unit="run", disable=args.no_progress) as bar:
+        for scenario in scenarios:
+            runs = {}
+            for key, ctrl in make_pair(robot, args).items():
+                bar.set_postfix_str(f"{scenario.name}/{key}")
+                runs[key] = run_one(robot, ctrl, scenario, args.rate, args.sim)
+                bar.update()
+            if not np.array_equal(
+                runs["qp"]["twist_cmd"], runs["dls"]["twist_cmd"], equal_nan=True
+            ):
+                raise TeleopIKError(f"unfair run: {scenario.name} streams differ")
+            dt = 1.0 / args.rate
+            rows += [summarize(scenario.name, k, a, dt) for k, a in runs.items()]
+            plot_scenario(
+                scenario.name, scenario.description, runs, labels, out / f"ab_{scenario.name}.png"
+            )
+    header = (
+        f"A/B on {robot.name}, {args.sim} simulation at {args.rate:g} Hz. "
+        f"{labels['qp']} vs {labels['dls']}; the same twist stream for both."
+    )
+    write_tables(rows, out, header)
+    plot_overview(rows, labels, out / "ab_overview.png")
+    return rows
+
+
+def select_scenarios(spec: str, rate: float) -> list[Scenario]:
+    """Parse NAME[,NAME...] or all."""
+    factories = build_scenarios(rate)
+    names = list(SCENARIO_NAMES) if spec == "all" else [s.strip() for s in spec.split(",") if s]
+    unknown = [n for n in names if n not in factories]
+    if unknown or not names:
+        raise TeleopIKError(
+            f"unknown scenario {', '.join(unknown) or spec!r}; choose from {', '.join(SCENARIO_NAMES)} or all"
+        )
+    return [factories[n]() for n in names]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point."""
+    args = build_parser().parse_args(argv)
+    try:
+        robot = load_robot(args.robot)
+        if args.log:
+            log = load_log(args.log, robot=robot.name)
+            if abs(float(log.meta["rate"]) - args.rate) > 1e-9:
+                raise TeleopIKError(
+                    f"{args.log} was recorded at {log.meta['rate']} Hz: pass --rate"
+                )
+            name = pathlib.Path(args.log).stem
+            scenarios = [Scenario(name, f"replay of {args.log}", from_log(log))]
+        else:
+            scenarios = select_scenarios(args.scenario, args.rate)
+        out = pathlib.Path(args.out)
+        rows = run_ab(robot, scenarios, args, out)
+    except TeleopIKError as exc:
+        print(f"teleop.ab: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("teleop.ab: interrupted", file=sys.stderr)
+        return 130
+    print((out / "ab_summary.md").read_text())
+    print(
+        f"Wrote {len(scenarios)} scenario figure(s), ab_overview.png, ab_summary.md/.csv to {out}/"
+    )
+    del rows
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

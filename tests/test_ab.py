@@ -1,0 +1,102 @@
+import csv
+
+import numpy as np
+import pytest
+
+from teleop.ab import build_parser, make_pair, run_ab, run_one, select_scenarios
+from teleop.ab import main as ab_main
+from teleop.ab_metrics import summarize
+
+TIMING = {"step_median_us", "step_p99_us"}
+
+
+@pytest.fixture(scope="module")
+def stretch_runs(panda):
+    args = build_parser().parse_args([])
+    (scenario,) = select_scenarios("stretch", 60.0)
+    return {
+        k: run_one(panda, c, scenario, 60.0, "kinematic") for k, c in make_pair(panda, args).items()
+    }
+
+
+def test_runner_writes_figures_and_tables(panda, tmp_path):
+    args = build_parser().parse_args(["--no-progress"])
+    rows = run_ab(panda, select_scenarios("circle", 60.0), args, tmp_path)
+    assert (tmp_path / "ab_circle.png").stat().st_size > 20_000
+    assert (tmp_path / "ab_overview.png").stat().st_size > 20_000
+    md = (tmp_path / "ab_summary.md").read_text()
+    assert "| circle | qp |" in md and "| circle | dls |" in md
+    with (tmp_path / "ab_summary.csv").open() as f:
+        table = list(csv.DictReader(f))
+    assert [r["controller"] for r in table] == ["qp", "dls"]
+    assert float(table[0]["max_cond"]) == pytest.approx(rows[0].max_cond)
+
+
+def test_rows_agree_with_direct_computation(stretch_runs):
+    dls = stretch_runs["dls"]
+    row = summarize("stretch", "dls", dls, 1 / 60)
+    assert row.max_cond == pytest.approx(max(dls["cond"]))
+    assert row.seconds_above_500 == pytest.approx(sum(c > 500 for c in dls["cond"]) / 60)
+    assert row.max_vel_ratio == pytest.approx(max(dls["vel_ratio"]))
+    assert row.rms_pos_error_mm == pytest.approx(1e3 * np.sqrt(np.mean(dls["pos_error"] ** 2)))
+    steps = sum(m < -1e-6 for m in dls["limit_margin"])
+    assert row.steps_violating == steps
+    path = sum(
+        np.linalg.norm(b - a) for a, b in zip(dls["tcp_pos"][:-1], dls["tcp_pos"][1:], strict=True)
+    )
+    assert row.path_achieved_m == pytest.approx(path)
+    assert row.path_commanded_m == pytest.approx(0.15 * 8.0, rel=1e-6)  # W 5.5 s + S 2.5 s
+
+
+def test_identical_inputs_give_identical_numbers(panda, stretch_runs):
+    args = build_parser().parse_args([])
+    (scenario,) = select_scenarios("stretch", 60.0)
+    again = run_one(panda, make_pair(panda, args)["qp"], scenario, 60.0, "kinematic")
+    a = summarize("stretch", "qp", stretch_runs["qp"], 1 / 60).as_dict()
+    b = summarize("stretch", "qp", again, 1 / 60).as_dict()
+    assert {k: v for k, v in a.items() if k not in TIMING} == {
+        k: v for k, v in b.items() if k not in TIMING
+    }
+    np.testing.assert_array_equal(stretch_runs["qp"]["q"], again["q"])
+
+
+def test_both_controllers_received_the_same_twist_every_tick(stretch_runs):
+    qp, dls = stretch_runs["qp"], stretch_runs["dls"]
+    assert len(qp["t"]) == len(dls["t"]) == 12 * 60
+    np.testing.assert_array_equal(qp["twist_cmd"], dls["twist_cmd"])
+
+
+def test_day3_expectation_dls_spikes_qp_keeps_limits(stretch_runs):
+    dls = summarize("stretch", "dls", stretch_runs["dls"], 1 / 60)
+    qp = summarize("stretch", "qp", stretch_runs["qp"], 1 / 60)
+    assert dls.seconds_above_500 > 1.0
+    assert qp.max_violation_rad == 0.0 and qp.steps_violating == 0
+    assert qp.max_vel_ratio <= 1.0 + 1e-9
+
+
+def test_replaying_a_teleop_log(panda, tmp_path):
+    from teleop.app import main as teleop_main
+
+    log = tmp_path / "session"
+    assert (
+        teleop_main(
+            [
+                "--script",
+                "circle",
+                "--duration",
+                "2",
+                "--log",
+                str(log),
+                "--plot",
+                str(tmp_path / "c.png"),
+            ]
+        )
+        == 0
+    )
+    assert ab_main(["--log", str(log) + ".npz", "--out", str(tmp_path), "--no-progress"]) == 0
+    assert (tmp_path / "ab_session.png").exists()
+
+
+def test_unknown_scenario_is_an_error(capsys):
+    assert ab_main(["--scenario", "circle,moon"]) == 1
+    assert "unknown scenario 'moon'" in capsys.readouterr().err
