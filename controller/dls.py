@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from mink import SE3
-
-from tasks.twist_target import Leash
+from scipy.linalg import lapack
 
 from .base import Controller, SolveOutput
 from .exceptions import InvalidParameterError
-from .kinematics import pose_error_world
 from .robot import Robot
+from .rotations import quat_error
+
+if TYPE_CHECKING:
+    from tasks.twist_target import Leash
 
 
 @dataclass(frozen=True)
@@ -47,24 +49,29 @@ class DLSController(Controller):
 
     def __init__(self, robot: Robot, leash: Leash | None = None, **params: float | bool):
         self.params = DLSParams(**params)  # type: ignore[arg-type]
-        self._eye6 = np.eye(6)
+        self._lambda2_eye = self.params.damping**2 * np.eye(6)
+        self._e = np.empty(6)
+        self._dq = np.zeros(robot.model.nv)
         super().__init__(robot, leash)
 
-    def _solve(self, jac_world: np.ndarray, T_world_tcp: SE3, dt: float) -> SolveOutput:
-        robot = self.robot
-        p = self.params
-        e = pose_error_world(self.target.T_world_target, T_world_tcp)
-        jjt = jac_world @ jac_world.T
-        jjt.flat[::7] += p.damping**2
-        dq_arm = jac_world.T @ np.linalg.solve(jjt, e)
+    def _solve(self, p_tcp: np.ndarray, quat_tcp: np.ndarray, dt: float) -> SolveOutput:
+        robot, p = self.robot, self.params
+        jac = self.tcp_jacobian()
+        e = self._e
+        e[:3] = self.target.p - p_tcp
+        e[3:] = quat_error(self.target.quat, quat_tcp)
+        _, y, info = lapack.dposv(jac @ jac.T + self._lambda2_eye, e)  # SPD solve
+        if info != 0:  # lambda = 0 at an exact singularity: J J^T is not positive definite
+            y = np.linalg.lstsq(jac @ jac.T, e, rcond=None)[0]
+        dq_arm = jac.T @ y
         if p.nullspace_gain > 0.0:
             q_arm = self.configuration.q[robot.qpos_idx]
             q_home = robot.q_home[robot.qpos_idx]
-            projector = np.eye(robot.n_arm) - np.linalg.pinv(jac_world, rcond=1e-10) @ jac_world
+            projector = np.eye(robot.n_arm) - np.linalg.pinv(jac, rcond=1e-10) @ jac
             dq_arm = dq_arm + projector @ (-p.nullspace_gain * (q_arm - q_home)) * dt
-        dq = np.zeros(robot.model.nv)
-        dq[robot.dof_idx] = dq_arm
         if p.clip_to_limits:
             q_arm = self.configuration.q[robot.qpos_idx]
-            dq[robot.dof_idx] = np.clip(q_arm + dq_arm, robot.q_min, robot.q_max) - q_arm
-        return SolveOutput(dq, True)
+            dq_arm = np.clip(q_arm + dq_arm, robot.q_min, robot.q_max) - q_arm
+        dq = self._dq.copy()
+        dq[robot.dof_idx] = dq_arm
+        return SolveOutput(dq, True, jac)

@@ -12,6 +12,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 from mink import SE3, SO3
+from scipy.linalg import lapack
 
 
 class JacobianMetrics(NamedTuple):
@@ -27,10 +28,12 @@ class JacobianMetrics(NamedTuple):
 
 def jacobian_metrics(jac_world: np.ndarray) -> JacobianMetrics:
     """Compute cond(J), sigma_min and manipulability from one SVD of ``jac_world``."""
-    sigma = np.linalg.svd(jac_world, compute_uv=False)
+    _, sigma, _, info = lapack.dgesdd(jac_world, compute_uv=0)  # singular values only
+    if info != 0 or not np.isfinite(sigma).all():
+        return JacobianMetrics(float("inf"), 0.0, 0.0)
     s_min = float(sigma[-1])
     cond = float(sigma[0] / s_min) if s_min > 0.0 else float("inf")
-    return JacobianMetrics(cond, s_min, float(np.prod(sigma)))
+    return JacobianMetrics(cond, s_min, float(sigma.prod()))
 
 
 def tcp_jacobian(

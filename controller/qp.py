@@ -7,9 +7,10 @@ Each step solves
     \min_{\Delta q} \tfrac12 \Delta q^T H \Delta q + c^T \Delta q
     \quad \text{s.t.} \quad G \Delta q \le h, \; \Delta q_{\text{fingers}} = 0
 
-built by ``mink.build_ik`` from a ``FrameTask`` on the TCP, a ``PostureTask``
-toward home and the ``ConfigurationLimit`` / ``VelocityLimit`` limits. mink's
-Hessian is
+from a ``mink.FrameTask`` on the TCP, a ``mink.PostureTask`` toward home, and the
+``mink.ConfigurationLimit`` / ``mink.VelocityLimit`` limits (the problem
+``mink.build_ik`` builds; :mod:`controller.arm_qp` assembles it without per-step
+waste). mink's Hessian is
 
 .. math::
 
@@ -27,19 +28,20 @@ that grows only while the target is far (it vanishes in ordinary tracking, where
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mink
 import numpy as np
 from mink import SE3
 
-from tasks.limits import make_joint_limits
-from tasks.posture import make_posture_task
-from tasks.twist_target import Leash
-
+from .arm_qp import ArmQPBuilder
 from .base import Controller, SolveOutput
 from .exceptions import InvalidParameterError
 from .qp_backends import make_backend
 from .robot import Robot
+
+if TYPE_CHECKING:
+    from tasks.twist_target import Leash
 
 
 @dataclass(frozen=True)
@@ -89,6 +91,9 @@ class QPController(Controller):
         limits: list[mink.Limit] | None = None,
         **params: float,
     ):
+        from tasks.limits import make_joint_limits  # tasks imports controller: import late
+        from tasks.posture import make_posture_task
+
         self.params = QPParams(solver=solver, **params)
         p = self.params
         self.frame_task = mink.FrameTask(
@@ -104,10 +109,10 @@ class QPController(Controller):
         self.limits = make_joint_limits(robot, p.position_gain) if limits is None else limits
         frozen = sorted(set(range(robot.model.nv)) - set(robot.dof_idx.tolist()))
         self.constraints = [mink.DofFreezingTask(robot.model, frozen)] if frozen else []
+        """Equality constraints for ``mink.build_ik`` (the reference formulation)."""
+        self.builder = ArmQPBuilder(robot, self.tasks, self.limits, p.damping)
         self.backend = make_backend(p.solver)
-        nv = robot.model.nv
-        self._box_lo = np.full(nv, -np.inf)
-        self._box_hi = np.full(nv, np.inf)
+        self._dq = np.zeros(robot.model.nv)
         super().__init__(robot, leash)
 
     @property
@@ -118,28 +123,16 @@ class QPController(Controller):
     def _on_reset(self) -> None:
         self.backend.reset()
 
-    def _update_box(self, dt: float) -> None:
-        """Box of arm displacements allowed by position and velocity limits [rad]."""
-        r = self.robot
-        q_arm = self.configuration.q[r.qpos_idx]
-        v = r.v_max * dt
-        self._box_lo[r.dof_idx] = np.maximum(r.q_min - q_arm, -v)
-        self._box_hi[r.dof_idx] = np.minimum(r.q_max - q_arm, v)
-
-    def _solve(self, jac_world: np.ndarray, T_world_tcp: SE3, dt: float) -> SolveOutput:
-        self.frame_task.set_target(self.target.T_world_target)
-        problem = mink.build_ik(
-            self.configuration,
-            self.tasks,
-            dt,
-            damping=self.params.damping,
-            limits=self.limits,
-            constraints=self.constraints,
-        )
-        x = self.backend.solve(problem)
+    def _solve(self, p_tcp: np.ndarray, quat_tcp: np.ndarray, dt: float) -> SolveOutput:
+        target = self.target
+        self.frame_task.set_target(SE3(wxyz_xyz=np.concatenate([target.quat, target.p])))
+        qp = self.builder.build(self.configuration, dt)
+        jac = self.configuration.get_frame_jacobian(self.robot.tcp_site, "site")
+        jac_arm = jac[:, self._arm]
+        x = self.backend.solve(qp)
         if x is None:
-            return SolveOutput(np.zeros(self.robot.model.nv), False)
-        self._update_box(dt)
-        lo = np.minimum(self._box_lo, 0.0)
-        hi = np.maximum(self._box_hi, 0.0)
-        return SolveOutput(np.clip(x, lo, hi), True)
+            return SolveOutput(self._dq, False, jac_arm)
+        dq = self._dq.copy()
+        # Final guard: the bounds themselves (exact solvers already satisfy them).
+        dq[self._arm] = np.clip(x, np.minimum(qp.lb, 0.0), np.maximum(qp.ub, 0.0))
+        return SolveOutput(dq, True, jac_arm)

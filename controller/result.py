@@ -23,8 +23,8 @@ class StepResult:
     qdot: np.ndarray
     """Joint velocity applied over the step [rad/s], shape (nv,)."""
     status: Status
-    target: SE3
-    """Twist-commanded TCP target ``T_world_target`` after this step."""
+    target_wxyz_xyz: np.ndarray
+    """Twist-commanded TCP target after this step, as mink's ``wxyz_xyz`` (7,)."""
     cond: float
     sigma_min: float
     manipulability: float
@@ -44,3 +44,8 @@ class StepResult:
     """True if the command exceeded the Cartesian speed limits and was scaled down."""
     limited_joints: tuple[str, ...] = ()
     """Arm joints at (within ``limit_tolerance`` of) a position limit."""
+
+    @property
+    def target(self) -> SE3:
+        """Twist-commanded TCP target ``T_world_target`` after this step."""
+        return SE3(wxyz_xyz=self.target_wxyz_xyz)

@@ -98,6 +98,14 @@ class Robot:
     gripper_open: float = 0.0
 
     @property
+    def dof_sel(self) -> slice | np.ndarray:
+        """Selector of the arm dofs: a slice when they are contiguous (a view, no copy)."""
+        d = self.dof_idx
+        if len(d) and np.array_equal(d, np.arange(d[0], d[0] + len(d))):
+            return slice(int(d[0]), int(d[0]) + len(d))
+        return d
+
+    @property
     def n_arm(self) -> int:
         """Number of arm joints."""
         return len(self.arm_joints)

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import mink
 
-from controller.robot import Robot
+if TYPE_CHECKING:
+    from controller.robot import Robot
 
 
 def make_joint_limits(

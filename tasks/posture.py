@@ -2,14 +2,54 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import mink
 import numpy as np
 
-from controller.robot import Robot
+if TYPE_CHECKING:
+    from controller.robot import Robot
 
 
-def make_posture_task(robot: Robot, cost: float = 1e-2, gain: float = 1.0) -> mink.PostureTask:
-    """A ``mink.PostureTask`` toward ``robot.q_home`` on the arm joints only.
+class ArmPostureTask(mink.PostureTask):
+    """``mink.PostureTask`` with its constant Jacobian built once.
+
+    The identity Jacobian and its cost-weighted form are cached; the residual follows
+    mink's ``Task._weighted_residual``.
+    """
+
+    def __init__(self, model, cost, gain: float = 1.0, lm_damping: float = 0.0):
+        super().__init__(model, cost=cost, gain=gain, lm_damping=lm_damping)
+        jac = super().compute_jacobian(mink.Configuration(model))
+        jac.setflags(write=False)
+        self._jacobian = jac
+        weighted = self.cost[:, None] * jac
+        weighted.setflags(write=False)
+        self._weighted_jacobian = weighted
+
+    def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
+        """The posture Jacobian, identity on the non-floating dofs (read-only)."""
+        return self._jacobian
+
+    def set_cost(self, cost) -> None:
+        """Set the cost and refresh the cached weighted Jacobian."""
+        super().set_cost(cost)
+        if hasattr(self, "_jacobian"):
+            weighted = self.cost[:, None] * self._jacobian
+            weighted.setflags(write=False)
+            self._weighted_jacobian = weighted
+
+    def compute_qp_residual(
+        self, configuration: mink.Configuration
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """(cost * J, cost * (-gain * e), lm_damping * |cost * gain * e|^2), as mink's Task."""
+        weighted_error = self.cost * (-self.gain * self.compute_error(configuration))
+        mu = self.lm_damping * float(weighted_error @ weighted_error) if self.lm_damping else 0.0
+        return self._weighted_jacobian, weighted_error, mu
+
+
+def make_posture_task(robot: Robot, cost: float = 1e-2, gain: float = 1.0) -> ArmPostureTask:
+    """A posture task toward ``robot.q_home`` on the arm joints only.
 
     Args:
         robot: The robot.
@@ -21,6 +61,6 @@ def make_posture_task(robot: Robot, cost: float = 1e-2, gain: float = 1.0) -> mi
     """
     cost_nv = np.zeros(robot.model.nv)
     cost_nv[robot.dof_idx] = cost
-    task = mink.PostureTask(robot.model, cost=cost_nv, gain=gain)
+    task = ArmPostureTask(robot.model, cost=cost_nv, gain=gain)
     task.set_target(robot.q_home)
     return task

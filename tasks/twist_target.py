@@ -5,9 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from mink import SE3, SO3
+from mink import SE3
 
 from controller.exceptions import InvalidParameterError
+from controller.rotations import quat_error, quat_from_rotvec, quat_mul
 
 
 @dataclass(frozen=True)
@@ -41,43 +42,62 @@ class TwistTarget:
 
     def __init__(self, leash: Leash | None = None):
         self.leash = leash or Leash()
-        self._p = np.zeros(3)
-        self._R = SO3.identity()
+        self.p = np.zeros(3)
+        """Target position in world [m] (read-only by convention)."""
+        self.quat = np.array([1.0, 0.0, 0.0, 0.0])
+        """Target orientation, quaternion wxyz (read-only by convention)."""
 
     @property
     def T_world_target(self) -> SE3:
         """Current target pose (a copy)."""
-        return SE3.from_rotation_and_translation(self._R, self._p.copy())
+        return SE3(wxyz_xyz=np.concatenate([self.quat, self.p]))
 
     def reset(self, T_world_tcp: SE3) -> None:
         """Set the target to the given (current) TCP pose."""
-        self._p = np.array(T_world_tcp.translation(), dtype=float)
-        self._R = T_world_tcp.rotation()
+        wxyz_xyz = np.asarray(T_world_tcp.wxyz_xyz, dtype=float)
+        self.reset_to(wxyz_xyz[4:], wxyz_xyz[:4])
 
     def set(self, T_world_target: SE3) -> None:
         """Set the target pose directly (e.g. to hand a target from one controller to another)."""
         self.reset(T_world_target)
 
-    def pull_in(self, T_world_tcp: SE3) -> bool:
-        """Apply the leash toward ``T_world_tcp``; return True if the target was pulled."""
+    def reset_to(self, p_world: np.ndarray, quat_world: np.ndarray) -> None:
+        """Set the target from a position [m] and a wxyz quaternion."""
+        self.p = np.array(p_world, dtype=float)
+        self.quat = np.array(quat_world, dtype=float)
+
+    def pull_in_to(self, p_tcp: np.ndarray, quat_tcp: np.ndarray) -> bool:
+        """Apply the leash toward the TCP pose; return True if the target was pulled."""
         pulled = False
-        p_tcp = T_world_tcp.translation()
-        d = self._p - p_tcp
-        dist = float(np.linalg.norm(d))
+        d = self.p - p_tcp
+        dist = float(np.sqrt(d @ d))
         if dist > self.leash.max_distance:
-            self._p = p_tcp + d * (self.leash.max_distance / dist)
+            self.p = p_tcp + d * (self.leash.max_distance / dist)
             pulled = True
-        R_tcp = T_world_tcp.rotation()
-        w_err = (self._R @ R_tcp.inverse()).log()
-        angle = float(np.linalg.norm(w_err))
+        w_err = quat_error(self.quat, quat_tcp)
+        angle = float(np.sqrt(w_err @ w_err))
         if angle > self.leash.max_angle:
-            self._R = SO3.exp(w_err * (self.leash.max_angle / angle)) @ R_tcp
+            self.quat = quat_mul(quat_from_rotvec(w_err * (self.leash.max_angle / angle)), quat_tcp)
             pulled = True
         return pulled
 
+    def pull_in(self, T_world_tcp: SE3) -> bool:
+        """Apply the leash toward ``T_world_tcp``; return True if the target was pulled."""
+        wxyz_xyz = np.asarray(T_world_tcp.wxyz_xyz)
+        return self.pull_in_to(wxyz_xyz[4:], wxyz_xyz[:4])
+
+    def advance_to(
+        self, twist_world: np.ndarray, dt: float, p_tcp: np.ndarray, quat_tcp: np.ndarray
+    ) -> None:
+        """Leash the backlog to the TCP pose, then integrate the twist over ``dt`` [s]."""
+        self.pull_in_to(p_tcp, quat_tcp)
+        self.p = self.p + twist_world[:3] * dt
+        w = twist_world[3:]
+        if w[0] != 0.0 or w[1] != 0.0 or w[2] != 0.0:
+            self.quat = quat_mul(quat_from_rotvec(w * dt), self.quat)
+
     def advance(self, twist_world: np.ndarray, dt: float, T_world_tcp: SE3) -> SE3:
         """Leash the backlog to ``T_world_tcp``, then integrate the twist over ``dt`` [s]."""
-        self.pull_in(T_world_tcp)
-        self._p = self._p + twist_world[:3] * dt
-        self._R = SO3.exp(twist_world[3:] * dt) @ self._R
+        wxyz_xyz = np.asarray(T_world_tcp.wxyz_xyz)
+        self.advance_to(np.asarray(twist_world, float), dt, wxyz_xyz[4:], wxyz_xyz[:4])
         return self.T_world_target

@@ -23,7 +23,6 @@ from .app import _non_negative, _rate
 from .plant import Plant
 from .scenarios import SCENARIO_NAMES, Scenario, build_scenarios
 from .scripts import from_log
-from .session import Session
 from .session_log import load_log
 
 
@@ -101,19 +100,67 @@ def labels_for(args: argparse.Namespace) -> dict[str, str]:
 
 
 def run_one(robot: Robot, controller, scenario: Scenario, rate: float, sim: str) -> dict:
-    """Run one controller through a scenario; return the trace arrays."""
-    name = controller.name
-    session = Session(
-        robot,
-        {name: controller},
-        name,
-        rate=rate,
-        plant=Plant(robot, sim),
-        q_start=scenario.q_start(robot),
+    """Run one controller through a scenario; return its trace arrays.
+
+    The trace has the session-log fields the A/B metrics and figures use, filled into
+    preallocated arrays (no per-tick dicts), so long sweeps run fast.
+    """
+    n, dt = len(scenario.ticks), 1.0 / rate
+    nq, nv = robot.model.nq, robot.model.nv
+    trace = {
+        name: np.empty(n)
+        for name in (
+            "t",
+            "cond",
+            "sigma_min",
+            "manipulability",
+            "pos_error",
+            "rot_error",
+            "limit_margin",
+            "vel_ratio",
+            "solve_time",
+        )
+    }
+    trace.update(
+        twist_cmd=np.empty((n, 6)),
+        q=np.empty((n, nq)),
+        qdot=np.empty((n, nv)),
+        q_plant=np.empty((n, nq)),
+        tcp_pos=np.empty((n, 3)),
     )
-    for tick in scenario.ticks:
-        session.tick(tick.held, (), tick.twist)  # actions (switch/home/...) are not replayed
-    return session.log.arrays()
+    status = []
+    plant = Plant(robot, sim) if sim == "physics" else None
+    q0 = scenario.q_start(robot)
+    controller.reset(q0)
+    if plant is not None:
+        plant.reset(q0)
+    for i, tick in enumerate(scenario.ticks):
+        r = controller.step(tick.twist, dt)
+        trace["t"][i] = i * dt
+        trace["twist_cmd"][i] = tick.twist
+        trace["q"][i] = r.q
+        trace["qdot"][i] = r.qdot
+        trace["tcp_pos"][i] = controller.configuration.data.site_xpos[robot.tcp_site_id]
+        for name in (
+            "cond",
+            "sigma_min",
+            "manipulability",
+            "pos_error",
+            "rot_error",
+            "limit_margin",
+            "vel_ratio",
+            "solve_time",
+        ):
+            trace[name][i] = getattr(r, name)
+        status.append(r.status.value)
+        if plant is not None:
+            plant.apply(r.q, dt, gripper_closed=False)
+            trace["q_plant"][i] = plant.data.qpos
+        else:
+            trace["q_plant"][i] = r.q
+    trace["status"] = np.array(status)
+    trace["controller"] = np.full(n, controller.name)
+    return trace
 
 
 def run_ab(

@@ -15,7 +15,8 @@ GRIPPER_SPEED = 0.1
 class Plant:
     """The displayed/simulated robot state.
 
-    ``kinematic``: write the IK's qpos and ``mj_forward`` (the Day 3 lab's loop).
+    ``kinematic``: write the IK's qpos and run forward kinematics (the Day 3 lab's loop;
+    ``mj_kinematics`` rather than the full ``mj_forward``: only poses are displayed).
     ``physics``: send the IK's joint positions to the model's position actuators and
     ``mj_step`` for the tick's duration.
     """
@@ -74,7 +75,7 @@ class Plant:
         robot = self.robot
         if self._arm_actuators is None:
             self.data.qpos[:] = q
-            mujoco.mj_forward(self.model, self.data)
+            mujoco.mj_kinematics(self.model, self.data)  # poses are all the viewer needs
             return
         self.data.ctrl[self._arm_actuators] = q[robot.qpos_idx]
         if robot.gripper_actuator_id is not None:

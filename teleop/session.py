@@ -9,7 +9,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from controller import Controller, Robot, Status, StepResult
-from controller.kinematics import site_pose
 
 from .keymap import Action, Speeds, twist_from_keys
 from .plant import Plant
@@ -142,7 +141,8 @@ class Session:
         return r
 
     def _log(self, r: StepResult, held, actions, twist) -> None:
-        T_tcp = site_pose(self.controller.configuration.data, self.robot.tcp_site_id)
+        p_tcp, quat_tcp = self.controller.tcp_pose_arrays()
+        target = r.target_wxyz_xyz
         s = self.state
         self.log.append(
             {
@@ -155,10 +155,10 @@ class Session:
                 "q": r.q,
                 "qdot": r.qdot,
                 "q_plant": self.plant.data.qpos.copy(),
-                "tcp_pos": T_tcp.translation(),
-                "tcp_quat": T_tcp.rotation().wxyz,
-                "target_pos": r.target.translation(),
-                "target_quat": r.target.rotation().wxyz,
+                "tcp_pos": p_tcp,
+                "tcp_quat": quat_tcp,
+                "target_pos": target[4:],
+                "target_quat": target[:4],
                 "cond": r.cond,
                 "sigma_min": r.sigma_min,
                 "manipulability": r.manipulability,

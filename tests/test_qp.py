@@ -1,6 +1,7 @@
 import mink
 import numpy as np
 import pytest
+import qpsolvers
 
 from controller import DLSController, InvalidParameterError, QPController, Status
 from controller.qp_backends import QPBackend
@@ -17,29 +18,87 @@ def _offset_target(ctrl, dp, dw):
     )
 
 
+def _random_start(ctrl, panda, rng, margin=0.3):
+    q = panda.q_home.copy()
+    q[panda.qpos_idx] = rng.uniform(panda.q_min + margin, panda.q_max - margin)
+    ctrl.reset(q)
+    ctrl.frame_task.set_target(_offset_target(ctrl, rng.normal(0, 0.01, 3), rng.normal(0, 0.02, 3)))
+
+
 @pytest.mark.parametrize("solver", ["daqp", "osqp"])
 def test_unconstrained_qp_equals_closed_form_dls(panda, solver):
     """No limits, no posture, lm_damping 0: QP step == J^T (J J^T + d I)^-1 (-e)."""
     d = 0.05**2
-    ctrl = QPController(panda, solver=solver, posture_cost=0.0, lm_damping=0.0, damping=d)
+    ctrl = QPController(
+        panda, solver=solver, posture_cost=0.0, lm_damping=0.0, damping=d, limits=[]
+    )
     rng = np.random.default_rng(3)
     for _ in range(5):
-        q = panda.q_home.copy()
-        q[panda.qpos_idx] = rng.uniform(panda.q_min + 0.3, panda.q_max - 0.3)
-        ctrl.reset(q)
-        ctrl.frame_task.set_target(
-            _offset_target(ctrl, rng.normal(0, 0.01, 3), rng.normal(0, 0.02, 3))
-        )
-        problem = mink.build_ik(
-            ctrl.configuration, ctrl.tasks, DT, damping=d, limits=[], constraints=ctrl.constraints
-        )
-        x = ctrl.backend.solve(problem)
+        _random_start(ctrl, panda, rng)
         jac = ctrl.frame_task.compute_jacobian(ctrl.configuration)[:, panda.dof_idx]
         err = ctrl.frame_task.compute_error(ctrl.configuration)
         dq_dls = jac.T @ np.linalg.solve(jac @ jac.T + d * np.eye(6), -err)
+        # mink's own formulation, solved through qpsolvers ...
+        problem = mink.build_ik(
+            ctrl.configuration, ctrl.tasks, DT, damping=d, limits=[], constraints=ctrl.constraints
+        )
+        kwargs = {"eps_abs": 1e-10, "eps_rel": 1e-10} if solver == "osqp" else {}
+        x_mink = qpsolvers.solve_problem(problem, solver=solver, **kwargs).x
+        # ... and this project's assembly with its backend.
+        x_fast = ctrl.backend.solve(ctrl.builder.build(ctrl.configuration, DT))
         tol = 1e-8 if solver == "daqp" else 1e-6
-        np.testing.assert_allclose(x[panda.dof_idx], dq_dls, atol=tol, rtol=0)
-        np.testing.assert_allclose(x[7:], 0.0, atol=tol)  # fingers frozen
+        np.testing.assert_allclose(x_mink[panda.dof_idx], dq_dls, atol=tol, rtol=0)
+        np.testing.assert_allclose(x_mink[7:], 0.0, atol=tol)  # fingers frozen
+        np.testing.assert_allclose(x_fast, dq_dls, atol=tol, rtol=0)
+
+
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_fast_assembly_matches_mink_build_ik_with_limits_active(panda, solver):
+    """Full problem (posture, LM damping, limits) near joint limits: same minimiser."""
+    ctrl = QPController(panda, solver=solver)
+    rng = np.random.default_rng(7)
+    active = 0
+    for _ in range(8):
+        _random_start(ctrl, panda, rng, margin=0.002)
+        ctrl.frame_task.set_target(
+            _offset_target(ctrl, rng.normal(0, 0.05, 3), rng.normal(0, 0.3, 3))
+        )
+        problem = mink.build_ik(
+            ctrl.configuration,
+            ctrl.tasks,
+            DT,
+            damping=ctrl.params.damping,
+            limits=ctrl.limits,
+            constraints=ctrl.constraints,
+        )
+        x_ref = qpsolvers.solve_problem(problem, solver="daqp").x[panda.dof_idx]
+        qp = ctrl.builder.build(ctrl.configuration, DT)
+        x_fast = ctrl.backend.solve(qp)
+        np.testing.assert_allclose(x_fast, x_ref, atol=1e-8 if solver == "daqp" else 2e-6)
+        active += int(np.sum(np.isclose(x_ref, qp.lb) | np.isclose(x_ref, qp.ub)))
+    assert active > 0, "no bound was active: the test does not exercise the limits"
+
+
+def test_box_bounds_equal_mink_limit_inequalities(panda):
+    ctrl = QPController(panda)
+    rng = np.random.default_rng(11)
+    arm = panda.dof_idx
+    for _ in range(5):
+        _random_start(ctrl, panda, rng, margin=0.01)
+        lb, ub = ctrl.builder.bounds(ctrl.configuration, DT)
+        ub_ref, lb_ref = np.full(7, np.inf), np.full(7, -np.inf)
+        for limit in ctrl.limits:
+            G, h = limit.compute_qp_inequalities(ctrl.configuration, DT)
+            for row, bound in zip(G, h, strict=True):
+                (nz,) = np.flatnonzero(row)
+                if nz in arm:
+                    i = int(np.flatnonzero(arm == nz)[0])
+                    if row[nz] > 0:
+                        ub_ref[i] = min(ub_ref[i], bound / row[nz])
+                    else:
+                        lb_ref[i] = max(lb_ref[i], bound / row[nz])
+        np.testing.assert_allclose(lb, lb_ref, atol=1e-12)
+        np.testing.assert_allclose(ub, ub_ref, atol=1e-12)
 
 
 def test_world_frame_dls_controller_agrees_with_qp_for_small_errors(panda):
@@ -56,10 +115,9 @@ def test_world_frame_dls_controller_agrees_with_qp_for_small_errors(panda):
 
 def test_qp_failure_is_a_safe_hold(panda):
     class Broken(QPBackend):
-        def __init__(self):
-            self.name = "broken"
+        name = "broken"
 
-        def solve(self, problem):
+        def _solve(self, qp):
             raise RuntimeError("solver crashed")
 
     ctrl = QPController(panda)

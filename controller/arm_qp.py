@@ -1,0 +1,115 @@
+"""The mink QP restricted to the arm's degrees of freedom, assembled without waste.
+
+Objective: each mink task's own weighted residual ``(W_i J_i, W_i e_i, mu_i)``
+(``Task.compute_qp_residual``), exactly as ``mink.build_ik`` stacks them, so
+
+    H = sum_i (W_i J_i)^T (W_i J_i) + (damping + sum_i mu_i) I,   c = -sum_i (W_i e_i)^T (W_i J_i)
+
+on the arm columns. Non-arm dofs (the fingers) are frozen, which mink documents as
+equivalent to deleting them (``DofFreezingTask`` passed as a constraint).
+
+Limits: box-shaped mink limits (``ConfigurationLimit`` on hinge/slide joints,
+``VelocityLimit``, and ours that define ``box_bounds``) become variable bounds with the
+limits' own parameters and formulas (no constant ``[I; -I]`` rows rebuilt per step);
+any other limit (``CollisionAvoidanceLimit``) contributes its ``G dq <= h`` rows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mink
+import numpy as np
+
+from .robot import Robot
+
+
+@dataclass
+class ArmQP:
+    """``min 1/2 x'Hx + c'x  s.t.  lb <= x <= ub,  G x <= h`` over arm displacements [rad]."""
+
+    H: np.ndarray
+    c: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    G: np.ndarray | None = None
+    h: np.ndarray | None = None
+
+
+class ArmQPBuilder:
+    """Assemble :class:`ArmQP` each step from mink tasks and limits."""
+
+    def __init__(
+        self, robot: Robot, tasks: Sequence[mink.Task], limits: Sequence[mink.Limit], damping: float
+    ):
+        self.robot = robot
+        self.tasks = list(tasks)
+        self.damping = damping
+        self.arm = robot.dof_sel
+        n = robot.n_arm
+        self._velocity_bounds = np.full(n, np.inf)
+        # Position limits folded into per-joint arrays: ub = g * upper - g * q, etc.
+        self._g = np.zeros(n)
+        self._g_upper = np.full(n, np.inf)
+        self._g_lower = np.full(n, -np.inf)
+        self.box_limits: list = []  # limits with their own box_bounds(configuration, dt)
+        self.row_limits: list[mink.Limit] = []
+        dof_to_arm = {int(d): i for i, d in enumerate(robot.dof_idx)}
+        for limit in limits:
+            if isinstance(limit, mink.ConfigurationLimit) and len(limit._ball_qposadr) == 0:
+                for d in limit.indices:
+                    if int(d) not in dof_to_arm:
+                        continue
+                    i = dof_to_arm[int(d)]
+                    if self._g[i] != 0.0:
+                        raise ValueError("two ConfigurationLimits on one joint are not supported")
+                    qadr = robot.qpos_idx[i]
+                    self._g[i] = limit.gain
+                    self._g_upper[i] = limit.gain * limit.upper[qadr]
+                    self._g_lower[i] = limit.gain * limit.lower[qadr]
+            elif isinstance(limit, mink.VelocityLimit):
+                for d, v in zip(limit.indices, limit.limit, strict=True):
+                    if int(d) in dof_to_arm:
+                        i = dof_to_arm[int(d)]
+                        self._velocity_bounds[i] = min(self._velocity_bounds[i], v)
+            elif hasattr(limit, "box_bounds"):
+                self.box_limits.append(limit)
+            else:
+                self.row_limits.append(limit)
+
+    def bounds(self, configuration: mink.Configuration, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Variable bounds on arm displacements from the box-shaped limits [rad]."""
+        v = self._velocity_bounds * dt
+        gq = self._g * configuration.q[self.robot.qpos_idx]
+        ub = np.minimum(v, self._g_upper - gq)
+        lb = np.maximum(-v, self._g_lower - gq)
+        for limit in self.box_limits:
+            lo, hi = limit.box_bounds(configuration, dt)
+            lb, ub = np.maximum(lb, lo), np.minimum(ub, hi)
+        return lb, ub
+
+    def build(self, configuration: mink.Configuration, dt: float) -> ArmQP:
+        """The QP at the current configuration."""
+        arm = self.arm
+        jacs, errs = [], []
+        mu = self.damping
+        for task in self.tasks:
+            wj, we, mu_i = task.compute_qp_residual(configuration)
+            jacs.append(wj[:, arm])
+            errs.append(we)
+            mu += mu_i
+        W = np.vstack(jacs) if len(jacs) > 1 else jacs[0]
+        e = np.concatenate(errs) if len(errs) > 1 else errs[0]
+        H = W.T @ W
+        H.flat[:: len(H) + 1] += mu
+        c = -(e @ W)
+        lb, ub = self.bounds(configuration, dt)
+        G = h = None
+        if self.row_limits:
+            rows = [lim.compute_qp_inequalities(configuration, dt) for lim in self.row_limits]
+            rows = [r for r in rows if not r.inactive]
+            if rows:
+                G = np.vstack([r.G[:, arm] for r in rows])
+                h = np.concatenate([r.h for r in rows])
+        return ArmQP(H, c, lb, ub, G, h)

@@ -1,0 +1,48 @@
+"""Fast quaternion adapters for the per-step hot path (wxyz, via MuJoCo's C functions).
+
+Public APIs take and return ``mink.SE3`` / ``mink.SO3``; these helpers only keep the
+inner loop free of Python-level Lie-group objects.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+
+def mat_to_quat(xmat: np.ndarray) -> np.ndarray:
+    """Unit quaternion wxyz of a 3x3 rotation given as 9 row-major values."""
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, xmat)
+    return quat
+
+
+def quat_error(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
+    """Rotation vector [rad] of ``R_a R_b^T`` (world axes): ``log(R_a R_b^T)``."""
+    rel = np.empty(4)
+    mujoco.mju_mulQuat(rel, quat_a, np.array([quat_b[0], -quat_b[1], -quat_b[2], -quat_b[3]]))
+    if rel[0] < 0.0:
+        rel *= -1.0  # shortest rotation
+    w = np.empty(3)
+    mujoco.mju_quat2Vel(w, rel, 1.0)
+    return w
+
+
+def quat_from_rotvec(rotvec: np.ndarray) -> np.ndarray:
+    """Quaternion wxyz of ``exp(rotvec)``."""
+    x, y, z = rotvec.tolist()
+    angle = math.sqrt(x * x + y * y + z * z)
+    if angle == 0.0:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    s = math.sin(0.5 * angle) / angle
+    return np.array([math.cos(0.5 * angle), x * s, y * s, z * s])
+
+
+def quat_mul(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
+    """Product ``quat_a * quat_b`` (normalised)."""
+    out = np.empty(4)
+    mujoco.mju_mulQuat(out, quat_a, quat_b)
+    mujoco.mju_normalize4(out)
+    return out

@@ -1,0 +1,386 @@
+"""``python -m teleop.bench``: per-step cost of the QP vs the closed-form DLS, in one run.
+
+Scenario (fixed): from home, the A/B "stretch" stream (hold +x 5.5 s to full
+extension, where the velocity and position limits become active and the QP's active
+set changes, rotate, come back) followed by the "circle" stream: 1,380 steps at 60 Hz,
+after a 120-step warm-up on the same stream. Every variant replays the identical
+twists. Per-step metrics (cond(J), sigma_min, manipulability, errors, margins) are
+computed inside ``Controller.step`` and so are counted on **both** sides of every
+ratio. BLAS is pinned to one thread.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import resource  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+
+import mink  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+import qpsolvers  # noqa: E402
+from scipy.linalg import lapack  # noqa: E402
+
+from controller import DLSController, QPController, Robot, load_robot  # noqa: E402
+from controller.arm_qp import ArmQPBuilder  # noqa: E402
+from controller.kinematics import jacobian_metrics  # noqa: E402
+from controller.qp_backends import make_backend  # noqa: E402
+from controller.robot import SPECS  # noqa: E402
+
+from .ab import build_parser as ab_parser  # noqa: E402
+from .ab import make_pair, run_one  # noqa: E402
+from .scenarios import build_scenarios  # noqa: E402
+from .session import Session  # noqa: E402
+
+RATE = 60.0
+DT = 1.0 / RATE
+WARMUP = 120
+ROUNDS = 3
+"""Each variant runs the stream this many times, interleaved with the others."""
+
+
+def stream() -> list[np.ndarray]:
+    """The benchmark's twist stream (stretch then circle)."""
+    sc = build_scenarios(RATE)
+    ticks = sc["stretch"]().ticks + sc["circle"]().ticks
+    return [t.twist for t in ticks]
+
+
+def time_controller(ctrl, twists: list[np.ndarray]) -> np.ndarray:
+    """Per-step wall times [us] of ``ctrl.step`` over the stream, after a warm-up."""
+    ctrl.reset(ctrl.robot.q_home)
+    for tw in twists[:WARMUP]:
+        ctrl.step(tw, DT)
+    ctrl.reset(ctrl.robot.q_home)
+    times = np.empty(len(twists))
+    for i, tw in enumerate(twists):
+        t0 = time.perf_counter()
+        ctrl.step(tw, DT)
+        times[i] = time.perf_counter() - t0
+    return times * 1e6
+
+
+class MinkSolveIK:
+    """Reference: plain ``mink.solve_ik`` through qpsolvers (what mink's examples do)."""
+
+    def __init__(self, robot: Robot, solver: str):
+        self.inner = QPController(robot, solver="daqp")
+        self.robot, self.solver = robot, solver
+        # mink's own PostureTask, not this project's cached subclass.
+        posture = mink.PostureTask(robot.model, cost=self.inner.tasks[1].cost.copy())
+        posture.set_target(robot.q_home)
+        self.tasks = [self.inner.frame_task, posture]
+
+    def reset(self, q):
+        """Reset the configuration and target."""
+        self.inner.reset(q)
+
+    def step(self, twist, dt):
+        """One step the way mink's examples do it (build + qpsolvers + integrate)."""
+        c = self.inner
+        p, quat = c.tcp_pose_arrays()
+        c.target.advance_to(twist, dt, p, quat)
+        c.frame_task.set_target(c.target.T_world_target)
+        c.configuration.update()  # plain mink: no Jacobian cache
+        kw = {"eps_abs": 1e-7, "eps_rel": 1e-7} if self.solver == "osqp" else {}
+        v = mink.solve_ik(
+            c.configuration,
+            self.tasks,
+            dt,
+            self.solver,
+            damping=c.params.damping,
+            limits=c.limits,
+            constraints=c.constraints,
+            **kw,
+        )
+        jacobian_metrics(c.tcp_jacobian())
+        c.configuration.integrate_inplace(v, dt)
+
+
+def stats(times: np.ndarray) -> tuple[float, float]:
+    """(median, p99) [us]."""
+    return float(np.median(times)), float(np.percentile(times, 99))
+
+
+def bench_controllers(robot: Robot, twists, include_reference: bool) -> dict[str, np.ndarray]:
+    """Step times of every controller variant on one robot."""
+    variants: dict[str, object] = {"DLS (closed form)": DLSController(robot)}
+    for solver in ("daqp", "osqp", "quadprog", "proxqp"):
+        if solver in qpsolvers.available_solvers:
+            label = "QP osqp (persistent, warm)" if solver == "osqp" else f"QP {solver}"
+            variants[label] = QPController(robot, solver=solver)
+    if include_reference:
+        variants["ref: mink.solve_ik daqp"] = MinkSolveIK(robot, "daqp")
+        variants["ref: mink.solve_ik osqp (qpsolvers)"] = MinkSolveIK(robot, "osqp")
+    out: dict[str, list[np.ndarray]] = {label: [] for label in variants}
+    for _ in range(ROUNDS):  # interleaved rounds: machine drift hits every variant alike
+        for label, ctrl in variants.items():
+            timer = _time_reference if isinstance(ctrl, MinkSolveIK) else time_controller
+            out[label].append(timer(ctrl, twists))
+    return {label: np.concatenate(t) for label, t in out.items()}
+
+
+def _time_reference(ref: MinkSolveIK, twists) -> np.ndarray:
+    ref.reset(ref.robot.q_home)
+    for tw in twists[:WARMUP]:
+        ref.step(tw, DT)
+    ref.reset(ref.robot.q_home)
+    times = np.empty(len(twists))
+    for i, tw in enumerate(twists):
+        t0 = time.perf_counter()
+        ref.step(tw, DT)
+        times[i] = time.perf_counter() - t0
+    return times * 1e6
+
+
+def print_table(title: str, results: dict[str, np.ndarray], base: str) -> None:
+    """Median, p99 and ratio to ``base`` (measured in this run)."""
+    b = np.median(results[base])
+    print(f"\n{title}")
+    print(f"  {'variant':<38}{'median us':>10}{'p99 us':>10}{'x DLS':>8}")
+    for label, t in results.items():
+        med, p99 = stats(t)
+        print(f"  {label:<38}{med:>10.1f}{p99:>10.1f}{med / b:>8.2f}")
+
+
+# -- scaling: one Panda vs two Pandas side by side (MjSpec) -----------------------------
+def dual_panda_model(n_arms: int) -> tuple[mujoco.MjModel, list[str], list[str]]:
+    """``n_arms`` Pandas (1 or 2) 0.8 m apart, each with a ``tcp`` site; (model, sites, joints)."""
+    import mujoco_menagerie as mm
+
+    spec = mm.get("franka_emika_panda").spec()
+    spec.body("hand").add_site(name="tcp", pos=[0, 0, 0.1034])
+    sites, joints = ["tcp"], [f"joint{i}" for i in range(1, 8)]
+    if n_arms == 2:
+        other = mm.get("franka_emika_panda").spec("panda")
+        other.body("hand").add_site(name="tcp", pos=[0, 0, 0.1034])
+        spec.worldbody.add_frame(pos=[0, 0.8, 0]).attach_body(other.body("link0"), "b_", "")
+        sites.append("b_tcp")
+        joints += [f"b_joint{i}" for i in range(1, 8)]
+    return spec.compile(), sites, joints
+
+
+def chain_robot(model: mujoco.MjModel, joints: list[str]) -> Robot:
+    """A Robot record for a multi-arm model (only what the QP assembly needs)."""
+    ids = [model.joint(j).id for j in joints]
+    panda = SPECS["panda"]
+    q_home = model.qpos0.copy()
+    qpos_idx = model.jnt_qposadr[ids]
+    q_home[qpos_idx] = np.tile(panda.q_home_arm, len(joints) // 7)
+    return Robot(
+        name="chain",
+        model=model,
+        tcp_site="tcp",
+        tcp_site_id=0,
+        arm_joints=tuple(joints),
+        qpos_idx=qpos_idx,
+        dof_idx=model.jnt_dofadr[ids],
+        q_home=q_home,
+        q_min=model.jnt_range[ids, 0],
+        q_max=model.jnt_range[ids, 1],
+        v_max=np.tile(panda.v_max, len(joints) // 7),
+        a_max=np.tile(panda.a_max, len(joints) // 7),
+        v_cartesian_max=panda.v_cartesian_max,
+    )
+
+
+def bench_chain(n_arms: int, twists, solvers=("daqp", "osqp")) -> dict[str, np.ndarray]:
+    """Step cost with ``n_arms`` TCP tasks (each commanded the same twist).
+
+    Both sides: Jacobians, the step, SVD metrics of the stacked Jacobian, integration.
+    """
+    model, sites, joints = dual_panda_model(n_arms)
+    robot = chain_robot(model, joints)
+    conf = mink.Configuration(model, robot.q_home)
+    arm = robot.dof_idx
+    out: dict[str, np.ndarray] = {}
+    # DLS on the stacked (6k x 7k) Jacobian.
+    jac = np.empty((6, model.nv))
+    site_ids = [model.site(s).id for s in sites]
+    lam2 = 0.05**2 * np.eye(6 * n_arms)
+
+    def dls_step(targets):
+        J = np.empty((6 * n_arms, len(arm)))
+        e = np.empty(6 * n_arms)
+        for k, sid in enumerate(site_ids):
+            mujoco.mj_jacSite(model, conf.data, jac[:3], jac[3:], sid)
+            J[6 * k : 6 * k + 6] = jac[:, arm]
+            e[6 * k : 6 * k + 3] = targets[k][4:] - conf.data.site_xpos[sid]
+            quat = np.empty(4)
+            mujoco.mju_mat2Quat(quat, conf.data.site_xmat[sid])
+            from controller.rotations import quat_error
+
+            e[6 * k + 3 : 6 * k + 6] = quat_error(targets[k][:4], quat)
+        _, y, _ = lapack.dposv(J @ J.T + lam2, e)
+        jacobian_metrics(J)
+        dq = np.zeros(model.nv)
+        dq[arm] = J.T @ y
+        conf.integrate_inplace(dq / DT, DT)
+
+    tasks = [
+        mink.FrameTask(s, "site", position_cost=1.0, orientation_cost=1.0, lm_damping=1.0)
+        for s in sites
+    ]
+    cost = np.zeros(model.nv)
+    cost[arm] = 1e-2
+    posture = mink.PostureTask(model, cost=cost)
+    posture.set_target(robot.q_home)
+    limits = [
+        mink.ConfigurationLimit(model),
+        mink.VelocityLimit(model, dict(zip(joints, robot.v_max, strict=True))),
+    ]
+    builder = ArmQPBuilder(robot, [*tasks, posture], limits, 0.05**2)
+
+    def make_qp_step(backend):
+        def qp_step(targets):
+            for task, t in zip(tasks, targets, strict=True):
+                task.set_target(mink.SE3(wxyz_xyz=t))
+            qp = builder.build(conf, DT)
+            x = backend.solve(qp)
+            J = np.vstack([conf.get_frame_jacobian(s, "site")[:, arm] for s in sites])
+            jacobian_metrics(J)
+            dq = np.zeros(model.nv)
+            if x is not None:
+                dq[arm] = x
+            conf.integrate_inplace(dq / DT, DT)
+
+        return qp_step
+
+    variants = {"DLS": dls_step}
+    for s in solvers:
+        variants[f"QP {s}"] = make_qp_step(make_backend(s))
+    for label, fn in variants.items():
+        conf.update(robot.q_home)
+        targets = [conf.get_transform_frame_to_world(s, "site").wxyz_xyz.copy() for s in sites]
+        times = np.empty(len(twists))
+        for i, tw in enumerate(twists):
+            for t in targets:
+                t[4:] += tw[:3] * DT
+            t0 = time.perf_counter()
+            fn(targets)
+            times[i] = time.perf_counter() - t0
+        out[label] = times[WARMUP:] * 1e6
+    return out
+
+
+def bench_teleop_tick(robot: Robot, twists) -> np.ndarray:
+    """Full teleop tick without rendering: session logic, QP step, plant, log row."""
+    args = ab_parser().parse_args([])
+    session = Session(robot, make_pair(robot, args), "qp")
+    times = np.empty(len(twists))
+    for i, tw in enumerate(twists):
+        t0 = time.perf_counter()
+        session.tick((), (), tw)
+        times[i] = time.perf_counter() - t0
+    return times[WARMUP:] * 1e6
+
+
+def bench_ab_throughput(robot: Robot) -> dict[str, float]:
+    """Simulated seconds per wall second, one controller, kinematic mode."""
+    args = ab_parser().parse_args([])
+    scenario = build_scenarios(RATE)["random"]()
+    out = {}
+    for key, ctrl in make_pair(robot, args).items():
+        t0 = time.perf_counter()
+        run_one(robot, ctrl, scenario, RATE, "kinematic")
+        out[key] = len(scenario.ticks) * DT / (time.perf_counter() - t0)
+    return out
+
+
+def profile_qp(robot: Robot, twists) -> None:
+    """Where a QP step's time goes (pyinstrument)."""
+    try:
+        from pyinstrument import Profiler
+    except ImportError:
+        print("  (pyinstrument not installed: pip install pyinstrument)")
+        return
+    ctrl = QPController(robot, solver="daqp")
+    profiler = Profiler(interval=0.0001)
+    profiler.start()
+    for _ in range(5):
+        ctrl.reset(robot.q_home)
+        for tw in twists:
+            ctrl.step(tw, DT)
+    profiler.stop()
+    print(profiler.output_text(unicode=False, color=False))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run every benchmark and print the numbers and ratios."""
+    p = argparse.ArgumentParser(
+        prog="python -m teleop.bench",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--quick", action="store_true", help="skip the reference and scaling runs")
+    p.add_argument("--profile", action="store_true", help="also profile the QP step")
+    args = p.parse_args(argv)
+    warnings.filterwarnings("ignore")
+    try:
+        from threadpoolctl import threadpool_info
+
+        blas = ", ".join(
+            f"{i['internal_api']} {i['num_threads']} thread(s)" for i in threadpool_info()
+        )
+    except ImportError:
+        blas = f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}"
+    twists = stream()
+    print(
+        f"Benchmark: {len(twists)} steps at {RATE:g} Hz (stretch + circle), warm-up {WARMUP}; "
+        f"BLAS: {blas}. Metrics counted on both sides of every ratio."
+    )
+    robot = load_robot("panda")
+    panda = bench_controllers(robot, twists, include_reference=not args.quick)
+    print_table(
+        "Panda (7 arm joints + 2 fingers): per step incl. kinematics and metrics",
+        panda,
+        "DLS (closed form)",
+    )
+    base = np.median(panda["DLS (closed form)"])
+    tick = bench_teleop_tick(robot, twists)
+    med, p99 = stats(tick)
+    print(
+        f"\nTeleop tick without rendering (QP daqp + session + plant + log): median {med:.1f} us, "
+        f"p99 {p99:.1f} us, {med / base:.2f} x DLS step; at 60 Hz that is "
+        f"{100 * med * 1e-6 * RATE:.2f} % of one core"
+    )
+    thr = bench_ab_throughput(robot)
+    print(
+        "A/B runner throughput (random scenario, kinematic): "
+        + ", ".join(f"{k}: {v:.0f} simulated s per wall s" for k, v in thr.items())
+    )
+    if not args.quick:
+        iiwa = bench_controllers(load_robot("iiwa14"), twists, include_reference=False)
+        print_table("iiwa 14 (7 joints, no fingers)", iiwa, "DLS (closed form)")
+        one = bench_chain(1, twists)
+        two = bench_chain(2, twists)
+        print(
+            "\nScaling, same harness (Jacobians + step + SVD metrics + integration on both sides):"
+        )
+        print(
+            f"  {'variant':<10}{'1 Panda, 7 j, 1 TCP':>22}{'2 Pandas, 14 j, 2 TCP':>24}{'us per added joint':>20}"
+        )
+        for label in one:
+            m1, m2 = np.median(one[label]), np.median(two[label])
+            print(f"  {label:<10}{m1:>19.1f} us{m2:>21.1f} us{(m2 - m1) / 7:>20.2f}")
+        print(
+            f"  ratio QP daqp / DLS: {np.median(one['QP daqp']) / np.median(one['DLS']):.2f} (7 j), "
+            f"{np.median(two['QP daqp']) / np.median(two['DLS']):.2f} (14 j)"
+        )
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(f"\nPeak memory (max RSS of this process): {rss / 1024:.0f} MiB")
+    if args.profile:
+        print("\nProfile of the QP (daqp) step:")
+        profile_qp(robot, twists)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

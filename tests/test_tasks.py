@@ -1,0 +1,30 @@
+import mink
+import numpy as np
+
+from tasks import make_joint_limits, make_posture_task
+
+
+def test_posture_task_residual_equals_minks(panda):
+    ours = make_posture_task(panda, cost=0.05, gain=0.7)
+    ref = mink.PostureTask(panda.model, cost=ours.cost.copy(), gain=0.7)
+    ref.set_target(panda.q_home)
+    conf = mink.Configuration(panda.model)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        q = panda.q_home.copy()
+        q[panda.qpos_idx] = rng.uniform(panda.q_min, panda.q_max)
+        conf.update(q)
+        for a, b in zip(ours.compute_qp_residual(conf), ref.compute_qp_residual(conf), strict=True):
+            np.testing.assert_allclose(a, b, atol=1e-15)
+        H_ours, c_ours = ours.compute_qp_objective(conf)
+        H_ref, c_ref = ref.compute_qp_objective(conf)
+        np.testing.assert_allclose(H_ours, H_ref)
+        np.testing.assert_allclose(c_ours, c_ref)
+    assert np.all(ours.cost[7:] == 0.0)  # the fingers are not pulled home
+
+
+def test_joint_limits_cover_the_arm_with_datasheet_velocities(panda):
+    config, velocity = make_joint_limits(panda)
+    assert set(panda.dof_idx) <= set(config.indices)
+    np.testing.assert_array_equal(velocity.indices, panda.dof_idx)
+    np.testing.assert_allclose(velocity.limit, panda.v_max)
