@@ -78,15 +78,29 @@ class ArmQPBuilder:
             else:
                 self.row_limits.append(limit)
 
-    def bounds(self, configuration: mink.Configuration, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Variable bounds on arm displacements from the box-shaped limits [rad]."""
+    def hard_bounds(
+        self, configuration: mink.Configuration, dt: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds from the position and velocity limits alone [rad] (always lb <= 0 <= ub
+        inside the position limits).
+        """
         v = self._velocity_bounds * dt
         gq = self._g * configuration.q[self.robot.qpos_idx]
-        ub = np.minimum(v, self._g_upper - gq)
-        lb = np.maximum(-v, self._g_lower - gq)
+        return np.maximum(-v, self._g_lower - gq), np.minimum(v, self._g_upper - gq)
+
+    def bounds(self, configuration: mink.Configuration, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Variable bounds on arm displacements from the box-shaped limits [rad].
+
+        Position and velocity limits take precedence: any other box (the acceleration
+        limit) is intersected with them and, where that would be empty, moved to their
+        nearest point, so the bounds are never infeasible.
+        """
+        lb, ub = self.hard_bounds(configuration, dt)
         for limit in self.box_limits:
             lo, hi = limit.box_bounds(configuration, dt)
-            lb, ub = np.maximum(lb, lo), np.minimum(ub, hi)
+            new_lb = np.minimum(np.maximum(lb, lo), ub)
+            ub = np.maximum(np.minimum(ub, hi), new_lb)
+            lb = new_lb
         return lb, ub
 
     def build(self, configuration: mink.Configuration, dt: float) -> ArmQP:
@@ -112,4 +126,6 @@ class ArmQPBuilder:
             if rows:
                 G = np.vstack([r.G[:, arm] for r in rows])
                 h = np.concatenate([r.h for r in rows])
+                active = np.isfinite(h)  # rows out of detection range bound nothing
+                G, h = (G[active], h[active]) if active.any() else (None, None)
         return ArmQP(H, c, lb, ub, G, h)

@@ -12,14 +12,31 @@ from mink import SE3
 
 from .configuration import CachedConfiguration
 from .exceptions import InvalidCommandError, InvalidParameterError
-from .kinematics import jacobian_metrics, tcp_jacobian
+from .kinematics import JacobianMetrics, jacobian_metrics, tcp_jacobian
 from .result import StepResult
 from .robot import Robot
 from .rotations import mat_to_quat, quat_error
+from .singularity import SingularityParams, singularity_scale
 from .status import Status
 
 if TYPE_CHECKING:
     from tasks.twist_target import Leash
+
+# Higher first: the status a step reports when several apply.
+_STATUS_PRIORITY = (
+    Status.COMMAND_TIMEOUT,
+    Status.INVALID_COMMAND,
+    Status.QP_FAILED,
+    Status.HALTED_FOR_COLLISION,
+    Status.HALTED_AT_SINGULARITY,
+    Status.AT_JOINT_LIMIT,
+    Status.NEAR_COLLISION,
+    Status.DECELERATING_TOWARD_SINGULARITY,
+    Status.LEAVING_SINGULARITY,
+    Status.HOMING,
+    Status.TRACKING,
+)
+_RANK = {s: i for i, s in enumerate(_STATUS_PRIORITY)}
 
 
 @dataclass(frozen=True)
@@ -29,10 +46,7 @@ class SolveOutput:
     dq: np.ndarray
     """Joint displacement over the step [rad], shape (nv,)."""
     ok: bool
-    """False if the solve failed (the step then holds still)."""
-    jac_arm: np.ndarray | None = None
-    """The 6xN TCP Jacobian (arm columns) the step used, for the metrics; any frame
-    (world-aligned or body) since the singular values are the same."""
+    """False if the solve failed (the step then falls back to braking)."""
 
 
 def clip_twist(
@@ -56,12 +70,18 @@ class Controller(abc.ABC):
     :class:`~tasks.twist_target.TwistTarget`. It starts at ``robot.q_home`` so a
     ``step`` before any ``reset`` is defined (it steps from home).
 
-    Bad input policy: a twist of the wrong shape raises ``InvalidCommandError`` (a
-    programming error); a twist or ``dt`` that is NaN/inf, or ``dt <= 0``, makes the
-    step a *safe hold*: zero joint velocity, the target re-anchored to the TCP, status
-    ``INVALID_COMMAND``. ``dt`` above ``max_dt`` is clamped to ``max_dt``. A twist faster
-    than the robot's Cartesian limits is scaled down and flagged ``command_clipped``.
-    Any exception inside a solve is a safe hold with status ``QP_FAILED``.
+    Input policy (MoveIt Servo's, where it has one):
+
+    - ``twist_world=None`` means no fresh command this step: the last command is
+      repeated for up to ``command_timeout`` [s], then the target stops at the TCP and
+      the arm decelerates to rest (status ``COMMAND_TIMEOUT``) until a command comes.
+    - A twist of the wrong shape raises ``InvalidCommandError`` (a programming error).
+    - A twist with NaN/inf, or a ``dt`` that is NaN/inf or <= 0, is refused: a safe
+      hold (status ``INVALID_COMMAND``), braking within the acceleration limits where
+      the controller has them, the target re-anchored to the TCP.
+    - ``dt`` above ``max_dt`` is clamped to ``max_dt``.
+    - A twist faster than the robot's Cartesian limits is scaled down (``command_clipped``).
+    - Any failure inside a solve is a safe hold with status ``QP_FAILED``.
     """
 
     name: str = "controller"
@@ -70,17 +90,27 @@ class Controller(abc.ABC):
     limit_tolerance: float = 0.01
     """A joint closer than this to a position limit counts as "at joint limit" [rad]."""
 
-    def __init__(self, robot: Robot, leash: Leash | None = None):
+    def __init__(
+        self,
+        robot: Robot,
+        leash: Leash | None = None,
+        singularity: SingularityParams | None = None,
+        command_timeout: float = 0.1,
+    ):
         from tasks.twist_target import TwistTarget  # tasks imports controller: import late
 
+        if not (np.isfinite(command_timeout) and command_timeout > 0):
+            raise InvalidParameterError(f"command_timeout must be > 0 s, got {command_timeout}")
         self.robot = robot
         self.configuration = CachedConfiguration(robot.model)
         self.target = TwistTarget(leash)
+        self.singularity = singularity
+        """Singularity slowdown thresholds, or None (off)."""
+        self.command_timeout = command_timeout
         self._jac_full = np.empty((6, robot.model.nv))
-        self._zeros_nv = np.zeros(robot.model.nv)
-        self._zeros_nv.setflags(write=False)
         self._inv_v_max = 1.0 / robot.v_max
         self._arm = robot.dof_sel
+        self._scratch = None
         self.reset(robot.q_home)
 
     # -- state ---------------------------------------------------------------------
@@ -88,6 +118,11 @@ class Controller(abc.ABC):
     def q(self) -> np.ndarray:
         """Current configuration (a copy), shape (nq,)."""
         return self.configuration.q.copy()
+
+    @property
+    def qdot_arm(self) -> np.ndarray:
+        """Arm joint velocity of the last step [rad/s] (a copy)."""
+        return self._qdot_prev.copy()
 
     def tcp_pose_arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """Current TCP position [m] and orientation (wxyz), as fresh arrays."""
@@ -100,8 +135,12 @@ class Controller(abc.ABC):
         p, quat = self.tcp_pose_arrays()
         return SE3(wxyz_xyz=np.concatenate([quat, p]))
 
-    def reset(self, q: np.ndarray, target: SE3 | None = None) -> None:
-        """Set the configuration (nq,) and the target (default: the TCP pose at ``q``)."""
+    def reset(
+        self, q: np.ndarray, target: SE3 | None = None, qdot_arm: np.ndarray | None = None
+    ) -> None:
+        """Set the configuration (nq,), the target (default: the TCP at ``q``) and the
+        arm velocity the next step starts from (default: at rest) [rad/s].
+        """
         q = np.asarray(q, dtype=float)
         if q.shape != (self.robot.model.nq,) or not np.all(np.isfinite(q)):
             raise InvalidParameterError(
@@ -110,6 +149,11 @@ class Controller(abc.ABC):
             )
         self.configuration.update(q)
         self.target.reset(self.T_world_tcp if target is None else target)
+        self._qdot_prev = (
+            np.zeros(self.robot.n_arm) if qdot_arm is None else np.array(qdot_arm, float)
+        )
+        self._since_command = 0.0
+        self._last_twist = np.zeros(6)
         self._on_reset()
 
     def _on_reset(self) -> None:
@@ -133,85 +177,196 @@ class Controller(abc.ABC):
             self._jac_full,
         )
 
-    # -- the step --------------------------------------------------------------------
+    # -- hooks -----------------------------------------------------------------------
     @abc.abstractmethod
-    def _solve(self, p_tcp: np.ndarray, quat_tcp: np.ndarray, dt: float) -> SolveOutput:
+    def _solve(
+        self, jac: np.ndarray, p_tcp: np.ndarray, quat_tcp: np.ndarray, dt: float
+    ) -> SolveOutput:
         """Compute this step's joint displacement toward ``self.target``."""
 
-    def step(self, twist_world: np.ndarray, dt: float) -> StepResult:
+    def _step_jacobian(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """The 6xN arm Jacobian the step uses, and the rotation R_world_frame of its
+        rows (None: world-aligned). Subclasses may return a body Jacobian.
+        """
+        return self.tcp_jacobian(), None
+
+    def _fallback_dq(self, dt: float) -> np.ndarray:
+        """Displacement of a safe hold [rad] (nv,): at rest by default."""
+        return np.zeros(self.robot.model.nv)
+
+    def _after_step(self, qdot: np.ndarray) -> None:
+        """Hook: the joint velocity (nv,) just applied [rad/s]."""
+
+    def _collision_distance(self) -> tuple[float, float]:
+        """(smallest distance to a collision [m], its minimum allowed distance [m])."""
+        return float("inf"), 0.0
+
+    # -- the step --------------------------------------------------------------------
+    def step(self, twist_world: np.ndarray | None, dt: float) -> StepResult:
         """Advance the target by ``twist_world`` over ``dt`` [s] and take one IK step.
 
         Args:
             twist_world: ``[vx, vy, vz, wx, wy, wz]`` in [m/s] and [rad/s], world axes,
-                linear velocity of the TCP point.
+                linear velocity of the TCP point; None if no fresh command arrived.
             dt: Step duration [s].
 
         """
         t0 = time.perf_counter()
-        twist = np.asarray(twist_world, dtype=float)
-        if twist.shape != (6,):
-            raise InvalidCommandError(f"twist must have shape (6,), got {twist.shape}")
         p_tcp, quat_tcp = self.tcp_pose_arrays()
-        if not (np.isfinite(twist).all() and np.isfinite(dt) and dt > 0.0):
-            return self._hold(Status.INVALID_COMMAND, 1.0, np.zeros(6), False, t0)
+        if not (np.isfinite(dt) and dt > 0.0):
+            return self._hold(
+                Status.INVALID_COMMAND, 1.0 / 60.0, np.zeros(6), False, t0, move=False
+            )
         dt = min(float(dt), self.max_dt)
+        forced: Status | None = None
+        if twist_world is None:
+            self._since_command += dt
+            if self._since_command > self.command_timeout:
+                forced = Status.COMMAND_TIMEOUT
+                self.target.reset_to(p_tcp, quat_tcp)
+                twist = np.zeros(6)
+            else:
+                twist = self._last_twist
+        else:
+            twist = np.asarray(twist_world, dtype=float)
+            if twist.shape != (6,):
+                raise InvalidCommandError(f"twist must have shape (6,), got {twist.shape}")
+            if not np.isfinite(twist).all():
+                return self._hold(Status.INVALID_COMMAND, dt, np.zeros(6), False, t0)
+            self._since_command = 0.0
         twist, clipped = clip_twist(twist, *self.robot.v_cartesian_max)
+        if twist_world is not None:
+            self._last_twist = twist
+        jac, R_world_jac = self._step_jacobian()
+        metrics = jacobian_metrics(jac)  # at the configuration the step starts from
+        sing_status = None
+        if (
+            self.singularity is not None
+            and metrics.cond > self.singularity.lower
+            and forced is None
+        ):
+            twist, sing_status = self._singularity_slowdown(jac, R_world_jac, metrics, twist)
+            if sing_status is Status.HALTED_AT_SINGULARITY:
+                self.target.reset_to(p_tcp, quat_tcp)  # no backlog pushing further in
         self.target.advance_to(twist, dt, p_tcp, quat_tcp)
         try:
-            out = self._solve(p_tcp, quat_tcp, dt)
+            out = self._solve(jac, p_tcp, quat_tcp, dt)
         except Exception:
-            out = SolveOutput(self._zeros_nv, False)
+            out = SolveOutput(np.zeros(self.robot.model.nv), False)
         if not (out.ok and np.isfinite(out.dq).all()):
-            return self._hold(Status.QP_FAILED, dt, twist, clipped, t0)
+            return self._hold(Status.QP_FAILED, dt, twist, clipped, t0, metrics=metrics)
         qdot = out.dq / dt
-        jac = out.jac_arm if out.jac_arm is not None else self.tcp_jacobian()
-        metrics = jacobian_metrics(jac)  # at the configuration the step started from
         self.configuration.integrate_inplace(qdot, dt)
-        return self._result(qdot, None, metrics, twist, clipped, t0)
+        statuses = [forced, sing_status] + self._collision_statuses(twist, p_tcp, dt)
+        return self._result(qdot, statuses, metrics, twist, clipped, t0)
+
+    def _singularity_slowdown(self, jac, R_world_jac, metrics: JacobianMetrics, twist):
+        twist_jac = twist
+        if R_world_jac is not None:  # express the command in the Jacobian's frame
+            twist_jac = np.concatenate([R_world_jac.T @ twist[:3], R_world_jac.T @ twist[3:]])
+        scale, status = singularity_scale(
+            jac, metrics.cond, twist_jac, self.singularity, self._cond_after
+        )
+        return twist * scale, status
+
+    def _cond_after(self, dq_arm: np.ndarray) -> float:
+        """Cond of the TCP Jacobian after an arm displacement (a scratch copy of the state)."""
+        import mujoco
+
+        if self._scratch is None:
+            self._scratch = mujoco.MjData(self.robot.model)
+        d = self._scratch
+        d.qpos[:] = self.configuration.q
+        d.qpos[self.robot.qpos_idx] += dq_arm
+        mujoco.mj_kinematics(self.robot.model, d)
+        mujoco.mj_comPos(self.robot.model, d)
+        jac = tcp_jacobian(self.robot.model, d, self.robot.tcp_site_id, self.robot.dof_idx)
+        return jacobian_metrics(jac).cond
+
+    def _collision_statuses(
+        self, twist: np.ndarray, p_before: np.ndarray, dt: float
+    ) -> list[Status]:
+        distance, minimum = self._collision_distance()
+        if distance == float("inf"):
+            return []
+        from tasks.collision import NEAR_DISTANCE
+
+        if distance >= NEAR_DISTANCE:
+            return []
+        commanded = float(np.linalg.norm(twist[:3])) * dt
+        moved = float(
+            np.linalg.norm(self.configuration.data.site_xpos[self.robot.tcp_site_id] - p_before)
+        )
+        if distance <= minimum + 0.003 and commanded > 0 and moved < 0.3 * commanded:
+            return [Status.HALTED_FOR_COLLISION]
+        return [Status.NEAR_COLLISION]
 
     def _hold(
-        self, status: Status, dt: float, twist: np.ndarray, clipped: bool, t0: float
+        self,
+        status: Status,
+        dt: float,
+        twist: np.ndarray,
+        clipped: bool,
+        t0: float,
+        metrics: JacobianMetrics | None = None,
+        move: bool = True,
     ) -> StepResult:
-        """A zero-velocity step: the target re-anchors to the TCP (no jump on resume)."""
-        p, quat = self.tcp_pose_arrays()
-        self.target.reset_to(p, quat)
-        metrics = jacobian_metrics(self.tcp_jacobian())
-        return self._result(np.zeros(self.robot.model.nv), status, metrics, twist, clipped, t0)
+        """A safe hold: the fallback displacement, the target re-anchored (no jump on resume)."""
+        if metrics is None:
+            metrics = jacobian_metrics(self._step_jacobian()[0])
+        qdot = np.zeros(self.robot.model.nv)
+        if move:
+            dq = self._fallback_dq(dt)
+            qdot = dq / dt
+            self.configuration.integrate_inplace(qdot, dt)
+        self.target.reset_to(*self.tcp_pose_arrays())
+        return self._result(qdot, [status], metrics, twist, clipped, t0)
 
     def move_toward(self, q_goal: np.ndarray, dt: float, speed_fraction: float = 0.3) -> StepResult:
-        """Move the arm joints straight toward ``q_goal`` at <= speed_fraction * v_max.
+        """Move the arm joints straight toward ``q_goal`` at <= speed_fraction * v_max,
+        accelerating and braking within the acceleration limits.
 
         Used to return home smoothly; the target follows the TCP so tracking resumes
         without a jump. Status ``HOMING`` until the goal is reached.
         """
+        from tasks.acceleration_limit import braking_speed
+
         t0 = time.perf_counter()
         robot = self.robot
-        metrics = jacobian_metrics(self.tcp_jacobian())
+        metrics = jacobian_metrics(self._step_jacobian()[0])
+        dt = min(float(dt), self.max_dt) if np.isfinite(dt) and dt > 0 else 1.0 / 60.0
         q = self.configuration.q.copy()
-        dt = min(float(dt), self.max_dt) if np.isfinite(dt) and dt > 0 else 0.0
-        step_max = speed_fraction * robot.v_max * dt
-        dq_arm = np.clip(q_goal[robot.qpos_idx] - q[robot.qpos_idx], -step_max, step_max)
+        remaining = q_goal[robot.qpos_idx] - q[robot.qpos_idx]
+        v_cap = np.minimum(
+            speed_fraction * robot.v_max, braking_speed(np.abs(remaining), robot.a_max, dt)
+        )
+        v = np.clip(remaining / dt, -v_cap, v_cap)
+        v = np.clip(v, self._qdot_prev - robot.a_max * dt, self._qdot_prev + robot.a_max * dt)
+        dq_arm = v * dt
+        done = bool(np.all(np.abs(remaining) < 1e-9))
+        small = np.abs(remaining) <= robot.a_max * dt * dt
+        dq_arm = np.where(small, remaining, dq_arm)  # the last sliver: land exactly
         q[robot.qpos_idx] += dq_arm
         self.configuration.update(q)
         self.target.reset_to(*self.tcp_pose_arrays())
         qdot = np.zeros(robot.model.nv)
-        if dt > 0:
-            qdot[robot.dof_idx] = dq_arm / dt
-        done = bool(np.all(np.abs(dq_arm) < 1e-9))
+        qdot[self._arm] = dq_arm / dt
         return self._result(
-            qdot, Status.TRACKING if done else Status.HOMING, metrics, np.zeros(6), False, t0
+            qdot, [Status.TRACKING if done else Status.HOMING], metrics, np.zeros(6), False, t0
         )
 
     def _result(
         self,
         qdot: np.ndarray,
-        status: Status | None,
-        metrics,
+        statuses: list,
+        metrics: JacobianMetrics,
         twist: np.ndarray,
         clipped: bool,
         t0: float,
     ) -> StepResult:
         robot = self.robot
+        self._qdot_prev = qdot[self._arm].copy()
+        self._after_step(qdot)
         q = self.configuration.q.copy()
         q_arm = q[robot.qpos_idx]
         margins = np.minimum(q_arm - robot.q_min, robot.q_max - q_arm)
@@ -221,8 +376,9 @@ class Controller(abc.ABC):
             limited = tuple(
                 robot.arm_joints[i] for i in np.flatnonzero(margins < self.limit_tolerance)
             )
-        if status is None:
-            status = Status.AT_JOINT_LIMIT if limited else Status.TRACKING
+            statuses.append(Status.AT_JOINT_LIMIT)
+        present = [s for s in statuses if s is not None]
+        status = min(present, key=_RANK.__getitem__) if present else Status.TRACKING
         p_tcp, quat_tcp = self.tcp_pose_arrays()
         target = self.target
         d = target.p - p_tcp

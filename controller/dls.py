@@ -12,6 +12,7 @@ from .base import Controller, SolveOutput
 from .exceptions import InvalidParameterError
 from .robot import Robot
 from .rotations import quat_error
+from .singularity import SingularityParams
 
 if TYPE_CHECKING:
     from tasks.twist_target import Leash
@@ -47,16 +48,27 @@ class DLSController(Controller):
 
     name = "dls"
 
-    def __init__(self, robot: Robot, leash: Leash | None = None, **params: float | bool):
+    def __init__(
+        self,
+        robot: Robot,
+        leash: Leash | None = None,
+        singularity: SingularityParams | None = None,
+        command_timeout: float = 0.1,
+        **params: float | bool,
+    ):
+        """Build the baseline; ``params`` are :class:`DLSParams` fields. Singularity
+        slowdown is off by default (pass ``SingularityParams()`` to turn it on).
+        """
         self.params = DLSParams(**params)  # type: ignore[arg-type]
         self._lambda2_eye = self.params.damping**2 * np.eye(6)
         self._e = np.empty(6)
         self._dq = np.zeros(robot.model.nv)
-        super().__init__(robot, leash)
+        super().__init__(robot, leash, singularity, command_timeout)
 
-    def _solve(self, p_tcp: np.ndarray, quat_tcp: np.ndarray, dt: float) -> SolveOutput:
+    def _solve(
+        self, jac: np.ndarray, p_tcp: np.ndarray, quat_tcp: np.ndarray, dt: float
+    ) -> SolveOutput:
         robot, p = self.robot, self.params
-        jac = self.tcp_jacobian()
         e = self._e
         e[:3] = self.target.p - p_tcp
         e[3:] = quat_error(self.target.quat, quat_tcp)
@@ -74,4 +86,4 @@ class DLSController(Controller):
             dq_arm = np.clip(q_arm + dq_arm, robot.q_min, robot.q_max) - q_arm
         dq = self._dq.copy()
         dq[robot.dof_idx] = dq_arm
-        return SolveOutput(dq, True, jac)
+        return SolveOutput(dq, True)

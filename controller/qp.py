@@ -39,6 +39,9 @@ from .base import Controller, SolveOutput
 from .exceptions import InvalidParameterError
 from .qp_backends import make_backend
 from .robot import Robot
+from .singularity import SingularityParams
+
+DEFAULT_SINGULARITY = SingularityParams()
 
 if TYPE_CHECKING:
     from tasks.twist_target import Leash
@@ -89,8 +92,29 @@ class QPController(Controller):
         solver: str = "daqp",
         leash: Leash | None = None,
         limits: list[mink.Limit] | None = None,
+        singularity: SingularityParams | None = DEFAULT_SINGULARITY,
+        command_timeout: float = 0.1,
+        acceleration_limits: bool = True,
+        collision_avoidance: bool = True,
         **params: float,
     ):
+        """Build the QP controller.
+
+        Args:
+            robot: The robot.
+            solver: QP backend name.
+            leash: Target leash (default :class:`~tasks.twist_target.Leash`).
+            limits: Replace the default limits (joint position and velocity, plus
+                acceleration and collision avoidance as enabled below).
+            singularity: Slowdown thresholds (on by default), None to turn it off.
+            command_timeout: Stop after this long without a fresh command [s].
+            acceleration_limits: Add the datasheet joint acceleration limits.
+            collision_avoidance: Add floor and self-collision limits (Panda).
+            **params: :class:`QPParams` fields.
+
+        """
+        from tasks.acceleration_limit import AccelerationLimit
+        from tasks.collision import make_collision_limits
         from tasks.limits import make_joint_limits  # tasks imports controller: import late
         from tasks.posture import make_posture_task
 
@@ -106,14 +130,26 @@ class QPController(Controller):
         self.tasks: list[mink.Task] = [self.frame_task]
         if p.posture_cost > 0.0:
             self.tasks.append(make_posture_task(robot, p.posture_cost))
-        self.limits = make_joint_limits(robot, p.position_gain) if limits is None else limits
+        self.acceleration_limit = AccelerationLimit(robot) if acceleration_limits else None
+        self.collision_limits = make_collision_limits(robot) if collision_avoidance else []
+        if limits is None:
+            limits = make_joint_limits(robot, p.position_gain) + self.collision_limits
+            if self.acceleration_limit is not None:
+                limits.append(self.acceleration_limit)
+        else:
+            self.collision_limits = [lim for lim in limits if hasattr(lim, "min_distance")]
+            accel = [lim for lim in limits if isinstance(lim, AccelerationLimit)]
+            self.acceleration_limit = accel[0] if accel else None
+        self.limits = limits
         frozen = sorted(set(range(robot.model.nv)) - set(robot.dof_idx.tolist()))
         self.constraints = [mink.DofFreezingTask(robot.model, frozen)] if frozen else []
         """Equality constraints for ``mink.build_ik`` (the reference formulation)."""
         self.builder = ArmQPBuilder(robot, self.tasks, self.limits, p.damping)
         self.backend = make_backend(p.solver)
         self._dq = np.zeros(robot.model.nv)
-        super().__init__(robot, leash)
+        self.acceleration_relaxations = 0
+        """Steps where collision avoidance overrode the acceleration limit."""
+        super().__init__(robot, leash, singularity, command_timeout)
 
     @property
     def solver(self) -> str:
@@ -122,17 +158,53 @@ class QPController(Controller):
 
     def _on_reset(self) -> None:
         self.backend.reset()
+        if self.acceleration_limit is not None:
+            self.acceleration_limit.set_previous_velocity(self._qdot_prev)
 
-    def _solve(self, p_tcp: np.ndarray, quat_tcp: np.ndarray, dt: float) -> SolveOutput:
+    def _step_jacobian(self) -> tuple[np.ndarray, np.ndarray]:
+        """Mink's body Jacobian of the TCP (cached: the frame task reuses it)."""
+        jac = self.configuration.get_frame_jacobian(self.robot.tcp_site, "site")
+        R_world_tcp = self.configuration.data.site_xmat[self.robot.tcp_site_id].reshape(3, 3)
+        return jac[:, self._arm], R_world_tcp
+
+    def _after_step(self, qdot: np.ndarray) -> None:
+        if self.acceleration_limit is not None:
+            self.acceleration_limit.set_previous_velocity(qdot[self._arm])
+
+    def _collision_distance(self) -> tuple[float, float]:
+        if not self.collision_limits:
+            return float("inf"), 0.0
+        nearest = min(self.collision_limits, key=lambda lim: lim.min_distance)
+        return nearest.min_distance, nearest.minimum_distance_from_collisions
+
+    def _fallback_dq(self, dt: float) -> np.ndarray:
+        """Brake within the acceleration limits, inside the position and velocity box."""
+        from tasks.acceleration_limit import brake
+
+        dq = np.zeros(self.robot.model.nv)
+        if self.acceleration_limit is not None:
+            lb, ub = self.builder.hard_bounds(self.configuration, dt)
+            v = brake(self._qdot_prev, self.robot.a_max, dt)
+            dq[self._arm] = np.clip(v * dt, np.minimum(lb, 0.0), np.maximum(ub, 0.0))
+        return dq
+
+    def _solve(
+        self, jac: np.ndarray, p_tcp: np.ndarray, quat_tcp: np.ndarray, dt: float
+    ) -> SolveOutput:
         target = self.target
         self.frame_task.set_target(SE3(wxyz_xyz=np.concatenate([target.quat, target.p])))
         qp = self.builder.build(self.configuration, dt)
-        jac = self.configuration.get_frame_jacobian(self.robot.tcp_site, "site")
-        jac_arm = jac[:, self._arm]
         x = self.backend.solve(qp)
+        if x is None and qp.G is not None and self.acceleration_limit is not None:
+            # Collision rows and the acceleration box can conflict (a joint moving fast
+            # toward a contact cannot both stop in one step and stay within a_max):
+            # collision avoidance wins, the acceleration limit is relaxed for this step.
+            qp.lb, qp.ub = self.builder.hard_bounds(self.configuration, dt)
+            x = self.backend.solve(qp)
+            self.acceleration_relaxations += x is not None
         if x is None:
-            return SolveOutput(self._dq, False, jac_arm)
+            return SolveOutput(self._dq, False)
         dq = self._dq.copy()
         # Final guard: the bounds themselves (exact solvers already satisfy them).
         dq[self._arm] = np.clip(x, np.minimum(qp.lb, 0.0), np.maximum(qp.ub, 0.0))
-        return SolveOutput(dq, True, jac_arm)
+        return SolveOutput(dq, True)

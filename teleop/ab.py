@@ -135,7 +135,7 @@ def run_one(robot: Robot, controller, scenario: Scenario, rate: float, sim: str)
     if plant is not None:
         plant.reset(q0)
     for i, tick in enumerate(scenario.ticks):
-        r = controller.step(tick.twist, dt)
+        r = controller.step(tick.twist if tick.fresh else None, dt)
         trace["t"][i] = i * dt
         trace["twist_cmd"][i] = tick.twist
         trace["q"][i] = r.q

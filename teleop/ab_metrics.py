@@ -6,9 +6,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from controller import Status
+
 COND_THRESHOLD = 500.0
 VIOLATION_TOL = 1e-6
 """A joint more than this past a limit counts as violating [rad]."""
+SLOWED = [Status.DECELERATING_TOWARD_SINGULARITY.value, Status.LEAVING_SINGULARITY.value]
+HALTED = [Status.HALTED_AT_SINGULARITY.value, Status.HALTED_FOR_COLLISION.value]
+HOLDS = [Status.QP_FAILED.value, Status.INVALID_COMMAND.value]
 
 
 @dataclass(frozen=True)
@@ -31,6 +36,12 @@ class RunSummary:
     path_achieved_m: float
     step_median_us: float
     step_p99_us: float
+    pct_slowed: float
+    """Percent of steps slowed near a singularity (toward or leaving)."""
+    pct_halted: float
+    """Percent of steps halted (singularity or collision)."""
+    safe_holds: int
+    """Steps that were safe holds (QP failed, invalid command)."""
 
     def as_dict(self) -> dict:
         """Row as a dict."""
@@ -60,4 +71,7 @@ def summarize(scenario: str, controller: str, a: dict[str, np.ndarray], dt: floa
         path_achieved_m=float(achieved.sum()),
         step_median_us=float(np.median(step_us)),
         step_p99_us=float(np.percentile(step_us, 99)),
+        pct_slowed=float(100 * np.isin(a["status"], SLOWED).mean()),
+        pct_halted=float(100 * np.isin(a["status"], HALTED).mean()),
+        safe_holds=int(np.isin(a["status"], HOLDS).sum()),
     )

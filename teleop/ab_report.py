@@ -11,9 +11,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from controller import Status
+
 from .ab_metrics import COND_THRESHOLD, RunSummary
 
 COLORS = {"qp": "tab:blue", "dls": "tab:orange"}
+STATUS_ROWS = [s.value for s in Status]
+STATUS_LABELS = {
+    Status.DECELERATING_TOWARD_SINGULARITY.value: "slowing (toward sing.)",
+    Status.LEAVING_SINGULARITY.value: "slowing (leaving sing.)",
+    Status.QP_FAILED.value: "QP failed (hold)",
+    Status.INVALID_COMMAND.value: "invalid cmd (hold)",
+}
 
 
 def plot_scenario(
@@ -24,7 +33,9 @@ def plot_scenario(
     path: pathlib.Path,
 ) -> pathlib.Path:
     """Four time-aligned panels, QP and DLS overlaid."""
-    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
+    fig, axes = plt.subplots(
+        5, 1, figsize=(10, 11), sharex=True, gridspec_kw={"height_ratios": [3, 3, 3, 3, 2]}
+    )
     for key, a in runs.items():
         t, c = a["t"], COLORS.get(key, None)
         lab = labels[key]
@@ -36,6 +47,9 @@ def plot_scenario(
         if bad.any():
             axes[2].scatter(t[bad], margin[bad], color="red", s=4, zorder=3)
         axes[3].plot(t, a["vel_ratio"], color=c, label=lab)
+        codes = np.array([STATUS_ROWS.index(s) if s in STATUS_ROWS else 0 for s in a["status"]])
+        offset = 0.15 if key == "qp" else -0.15
+        axes[4].scatter(t, codes + offset, color=c, s=2, label=lab)
     axes[0].axhline(COND_THRESHOLD, color="r", ls="--", lw=1, label="cond = 500")
     axes[0].set_yscale("log")
     axes[0].set_ylabel("cond(J)")
@@ -47,7 +61,11 @@ def plot_scenario(
     axes[2].set_ylabel("min joint-limit\nmargin (rad)")
     axes[3].axhline(1.0, color="r", ls="--", lw=1, label="v_max")
     axes[3].set_ylabel("max |qdot| / v_max")
-    axes[3].set_xlabel("Time (s)")
+    axes[4].set_yticks(
+        range(len(STATUS_ROWS)), [STATUS_LABELS.get(s, s) for s in STATUS_ROWS], fontsize=7
+    )
+    axes[4].set_ylabel("status")
+    axes[4].set_xlabel("Time (s)")
     for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
@@ -74,6 +92,9 @@ COLUMNS = [
     ("path_achieved_m", "path achieved (m)", "{:.3f}"),
     ("step_median_us", "step median (us)", "{:.0f}"),
     ("step_p99_us", "step p99 (us)", "{:.0f}"),
+    ("pct_slowed", "% slowed (sing.)", "{:.1f}"),
+    ("pct_halted", "% halted", "{:.1f}"),
+    ("safe_holds", "safe holds", "{}"),
 ]
 
 

@@ -110,6 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="PATH.mp4",
         help="render an offscreen video of the session (HUD burned in)",
     )
+    # Test hook: raise inside the scripted loop after N ticks (outputs must still be written).
+    p.add_argument("--inject-fault", type=int, default=None, help=argparse.SUPPRESS)
     return p
 
 
@@ -151,11 +153,18 @@ def check_display() -> None:
         )
 
 
-def run_scripted(session: Session, ticks: list[ScriptTick], duration: float | None) -> str:
+def run_scripted(
+    session: Session,
+    ticks: list[ScriptTick],
+    duration: float | None,
+    fault_after: int | None = None,
+) -> str:
     """Drive the session from a script as fast as it computes; return the end reason."""
     n = len(ticks) if duration is None else min(len(ticks), round(duration / session.dt))
-    for tick in ticks[:n]:
-        session.tick(tick.held, tick.actions, tick.twist)
+    for i, tick in enumerate(ticks[:n]):
+        if fault_after is not None and i >= fault_after:
+            raise RuntimeError(f"injected fault after {fault_after} ticks (--inject-fault)")
+        session.tick(tick.held, tick.actions, tick.twist, tick.fresh)
     return "script end" if n == len(ticks) else "duration"
 
 
@@ -185,9 +194,9 @@ def run_interactive(session: Session, viewer, keyboard, duration: float | None, 
             if Action.QUIT in actions or "esc" in held:
                 reason = "esc"
                 break
-            if not keyboard.alive:
-                held = frozenset()  # listener died: command nothing
-            r = session.tick(held, actions)
+            # A dead listener thread delivers nothing fresh: the controller repeats the
+            # last command for its timeout (0.1 s), then stops the arm.
+            r = session.tick(held if keyboard.alive else (), actions, fresh=keyboard.alive)
             ctrl = session.controller
             jacp = ctrl.tcp_jacobian()[:3]
             solver = getattr(ctrl, "solver", "")
@@ -287,7 +296,7 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
     code, reason = 0, "error"
     try:
         if ticks is not None:
-            reason = run_scripted(session, ticks, args.duration)
+            reason = run_scripted(session, ticks, args.duration, args.inject_fault)
         else:
             import mujoco.viewer
 

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controller.exceptions import SessionLogError
+
 from .keymap import Action
 from .session_log import LoadedLog
 
@@ -24,6 +26,8 @@ class ScriptTick:
     twist: np.ndarray | None = None
     """World twist [m/s, rad/s]; if given it replaces the held keys' twist."""
     actions: tuple[Action, ...] = ()
+    fresh: bool = True
+    """False: no fresh command this tick (a stalled input, replayed as such)."""
 
 
 def hold(keys: tuple[str, ...], seconds: float, rate: float) -> list[ScriptTick]:
@@ -80,8 +84,20 @@ def from_log(log: LoadedLog) -> list[ScriptTick]:
     """Replay a session log: the logged world twists and actions, tick by tick."""
     a = log.arrays
     ticks = []
-    for held, twist, actions in zip(a["held"], a["twist_cmd"], a["actions"], strict=True):
-        acts = tuple(Action(x) for x in str(actions).split("+") if x)
+    valid = {a.value for a in Action}
+    rows = zip(a["held"], a["twist_cmd"], a["actions"], a["fresh"], strict=True)
+    for row, (held, twist, actions, fresh) in enumerate(rows):
+        names = [x for x in str(actions).split("+") if x]
+        unknown = [x for x in names if x not in valid]
+        if unknown:
+            raise SessionLogError(f"session log tick {row}: unknown action {unknown[0]!r}")
         keys = tuple(k for k in str(held).split("+") if k)
-        ticks.append(ScriptTick(held=keys, twist=np.array(twist, dtype=float), actions=acts))
+        ticks.append(
+            ScriptTick(
+                held=keys,
+                twist=np.array(twist, dtype=float),
+                actions=tuple(Action(x) for x in names),
+                fresh=bool(fresh),
+            )
+        )
     return ticks

@@ -75,7 +75,9 @@ class Session:
             names = list(self.controllers)
             new = names[(names.index(s.active) + 1) % len(names)]
             old = self.controller
-            self.controllers[new].reset(old.q, target=old.target.T_world_target)
+            self.controllers[new].reset(
+                old.q, target=old.target.T_world_target, qdot_arm=old.qdot_arm
+            )
             s.active = new
             s.switches.append((self.t, new))
         elif action is Action.SWITCH_FRAME:
@@ -103,6 +105,7 @@ class Session:
         held: Iterable[str] = (),
         actions: Iterable[Action] = (),
         twist_world: np.ndarray | None = None,
+        fresh: bool = True,
     ) -> StepResult:
         """Run one control tick and log it.
 
@@ -110,6 +113,8 @@ class Session:
             held: Held key tokens (mapped to a twist unless ``twist_world`` is given).
             actions: Actions fired this tick.
             twist_world: World twist [m/s, rad/s] overriding the keys (scripts, replays).
+            fresh: False if no fresh command arrived this tick (input stalled or its
+                thread died): the controller repeats the last command, then times out.
 
         """
         held = tuple(sorted(held))
@@ -133,14 +138,14 @@ class Session:
             r = ctrl.move_toward(self.robot.q_home, self.dt)
             s.homing = r.status is Status.HOMING
         else:
-            r = ctrl.step(twist, self.dt)
+            r = ctrl.step(twist if fresh else None, self.dt)
         self.plant.apply(r.q, self.dt, s.gripper_closed)
-        self._log(r, held, actions, twist)
+        self._log(r, held, actions, twist, fresh)
         self.t += self.dt
         self.last = r
         return r
 
-    def _log(self, r: StepResult, held, actions, twist) -> None:
+    def _log(self, r: StepResult, held, actions, twist, fresh: bool) -> None:
         p_tcp, quat_tcp = self.controller.tcp_pose_arrays()
         target = r.target_wxyz_xyz
         s = self.state
@@ -151,6 +156,7 @@ class Session:
                 "held": "+".join(held),
                 "actions": "+".join(a.value for a in actions),
                 "twist_cmd": twist,
+                "fresh": float(fresh),
                 "twist_applied": r.twist_applied,
                 "q": r.q,
                 "qdot": r.qdot,

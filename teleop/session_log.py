@@ -7,7 +7,8 @@ JSON string with ``format`` = "safe-teleop-session", ``version``, ``robot``,
 
 Fields: ``t`` [s] (control time, tick * dt); ``wall`` [s] (wall-clock since start); ``held`` (held key tokens joined by "+"); ``actions`` (actions
 this tick joined by "+"); ``twist_cmd`` (N,6) the commanded twist in world axes
-before clipping [m/s, rad/s]; ``twist_applied`` (N,6); ``q`` (N,nq); ``qdot`` (N,nv);
+before clipping [m/s, rad/s]; ``fresh`` (1 if a fresh command arrived this tick, 0 if
+the input had stalled); ``twist_applied`` (N,6); ``q`` (N,nq); ``qdot`` (N,nv);
 ``q_plant`` (N,nq) the simulated robot (equal to ``q`` in kinematic mode);
 ``tcp_pos`` (N,3) [m]; ``tcp_quat`` (N,4) wxyz; ``target_pos``; ``target_quat``;
 ``cond``; ``sigma_min``; ``manipulability``; ``pos_error`` [m]; ``rot_error`` [rad];
@@ -36,6 +37,7 @@ FLOAT_FIELDS = {
     "t": (),
     "wall": (),
     "twist_cmd": (6,),
+    "fresh": (),
     "twist_applied": (6,),
     "tcp_pos": (3,),
     "tcp_quat": (4,),

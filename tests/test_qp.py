@@ -88,6 +88,8 @@ def test_box_bounds_equal_mink_limit_inequalities(panda):
         lb, ub = ctrl.builder.bounds(ctrl.configuration, DT)
         ub_ref, lb_ref = np.full(7, np.inf), np.full(7, -np.inf)
         for limit in ctrl.limits:
+            if limit in ctrl.collision_limits:
+                continue  # general rows, not a box
             G, h = limit.compute_qp_inequalities(ctrl.configuration, DT)
             for row, bound in zip(G, h, strict=True):
                 (nz,) = np.flatnonzero(row)

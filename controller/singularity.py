@@ -1,0 +1,81 @@
+"""Direction-aware singularity slowdown, after MoveIt Servo.
+
+MoveIt Servo's ``lower_singularity_threshold``, ``hard_stop_singularity_threshold`` and
+``leaving_singularity_threshold_multiplier``: above the lower threshold the command is
+scaled by ``1 - (cond - lower) / (upper - lower)``, reaching zero (halt) at ``upper``.
+``upper`` is the hard threshold for motion *toward* the singularity and the hard
+threshold times the multiplier for motion leaving it. "Toward" is decided from the
+SVD: the output direction of the smallest singular value, signed by a small
+look-ahead step along it (the direction in which cond grows), dotted with the command.
+
+Thresholds are for cond([jacp; jacr]) of this project's TCP Jacobian (mixed m and rad
+units, not MoveIt's). Calibrated on the Panda (see the README): normal use stays below
+50 (home 8, the circle 9, the free-workspace tests < 50, QP sessions' 95th percentile
+~30); the Day 3 lab's spikes are > 500. Defaults: lower 80, hard 400, multiplier 2.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .exceptions import InvalidParameterError
+from .status import Status
+
+
+@dataclass(frozen=True)
+class SingularityParams:
+    """Thresholds on cond([jacp; jacr])."""
+
+    lower: float = 80.0
+    hard_stop: float = 400.0
+    leaving_multiplier: float = 2.0
+    lookahead: float = 0.01
+    """Size of the look-ahead step along the least-singular direction [m or rad]."""
+    max_lookahead_joint_step: float = 0.05
+    """Cap on the look-ahead joint step [rad] (J^+ is huge at the singularity)."""
+
+    def __post_init__(self) -> None:
+        if not (1.0 <= self.lower < self.hard_stop and self.leaving_multiplier >= 1.0):
+            raise InvalidParameterError(
+                "singularity thresholds need 1 <= lower < hard_stop and leaving_multiplier >= 1"
+            )
+
+
+def singularity_scale(
+    jac: np.ndarray,
+    cond: float,
+    twist: np.ndarray,
+    params: SingularityParams,
+    cond_after: Callable[[np.ndarray], float],
+) -> tuple[float, Status]:
+    """Velocity scale in [0, 1] and status for a command near a singularity.
+
+    Args:
+        jac: The 6xN Jacobian, in the same frame as ``twist``.
+        cond: cond(jac).
+        twist: The command [v; w].
+        params: Thresholds.
+        cond_after: cond of the Jacobian after the arm displacement ``dq_arm`` (N,).
+
+    """
+    if cond <= params.lower:
+        return 1.0, Status.TRACKING
+    U, sigma, Vt = np.linalg.svd(jac, full_matrices=False)
+    toward = U[:, -1]
+    # Look-ahead: does moving along +toward raise cond? If not, flip it.
+    dq = Vt.T @ ((U.T @ (params.lookahead * toward)) / np.maximum(sigma, 1e-9))
+    norm = float(np.linalg.norm(dq))
+    if norm > params.max_lookahead_joint_step:
+        dq *= params.max_lookahead_joint_step / norm
+    if cond_after(dq) < cond:
+        toward = -toward
+    moving_toward = float(toward @ twist) > 0.0
+    upper = params.hard_stop if moving_toward else params.hard_stop * params.leaving_multiplier
+    if cond >= upper:
+        return 0.0, Status.HALTED_AT_SINGULARITY
+    scale = 1.0 - (cond - params.lower) / (upper - params.lower)
+    status = Status.DECELERATING_TOWARD_SINGULARITY if moving_toward else Status.LEAVING_SINGULARITY
+    return scale, status
