@@ -218,13 +218,11 @@ class Controller(abc.ABC):
                 Status.INVALID_COMMAND, 1.0 / 60.0, np.zeros(6), False, t0, move=False
             )
         dt = min(float(dt), self.max_dt)
-        forced: Status | None = None
         if twist_world is None:
             self._since_command += dt
             if self._since_command > self.command_timeout:
-                forced = Status.COMMAND_TIMEOUT
-                self.target.reset_to(p_tcp, quat_tcp)
-                twist = np.zeros(6)
+                # Stop: brake within the acceleration limits (no null-space motion either).
+                return self._hold(Status.COMMAND_TIMEOUT, dt, np.zeros(6), False, t0)
             else:
                 twist = self._last_twist
         else:
@@ -240,13 +238,12 @@ class Controller(abc.ABC):
         jac, R_world_jac = self._step_jacobian()
         metrics = jacobian_metrics(jac)  # at the configuration the step starts from
         sing_status = None
-        if (
-            self.singularity is not None
-            and metrics.cond > self.singularity.lower
-            and forced is None
-        ):
-            twist, sing_status = self._singularity_slowdown(jac, R_world_jac, metrics, twist)
-            if sing_status is Status.HALTED_AT_SINGULARITY:
+        if self.singularity is not None and metrics.cond > 0.5 * self.singularity.lower:
+            twist, sing_status = self._singularity_slowdown(jac, R_world_jac, metrics, twist, dt)
+            if sing_status in (
+                Status.HALTED_AT_SINGULARITY,
+                Status.DECELERATING_TOWARD_SINGULARITY,
+            ):
                 self.target.reset_to(p_tcp, quat_tcp)  # no backlog pushing further in
         self.target.advance_to(twist, dt, p_tcp, quat_tcp)
         try:
@@ -257,17 +254,29 @@ class Controller(abc.ABC):
             return self._hold(Status.QP_FAILED, dt, twist, clipped, t0, metrics=metrics)
         qdot = out.dq / dt
         self.configuration.integrate_inplace(qdot, dt)
-        statuses = [forced, sing_status] + self._collision_statuses(twist, p_tcp, dt)
+        statuses = [sing_status, *self._collision_statuses(twist, p_tcp, dt)]
         return self._result(qdot, statuses, metrics, twist, clipped, t0)
 
-    def _singularity_slowdown(self, jac, R_world_jac, metrics: JacobianMetrics, twist):
+    def _singularity_slowdown(self, jac, R_world_jac, metrics: JacobianMetrics, twist, dt: float):
+        """Scale the command by MoveIt Servo's rule, on the cond the arm will reach if it
+        brakes now (its momentum carries it on: with acceleration limits it cannot stop
+        at once, and near a singularity joint speeds are high).
+        """
+        cond = metrics.cond
+        stop = self._stopping_displacement(dt)
+        if np.any(stop):
+            cond = max(cond, self._cond_after(stop))
+        if cond <= self.singularity.lower:
+            return twist, None
         twist_jac = twist
         if R_world_jac is not None:  # express the command in the Jacobian's frame
             twist_jac = np.concatenate([R_world_jac.T @ twist[:3], R_world_jac.T @ twist[3:]])
-        scale, status = singularity_scale(
-            jac, metrics.cond, twist_jac, self.singularity, self._cond_after
-        )
+        scale, status = singularity_scale(jac, cond, twist_jac, self.singularity, self._cond_after)
         return twist * scale, status
+
+    def _stopping_displacement(self, dt: float) -> np.ndarray:
+        """Arm displacement [rad] before the arm can be at rest: one step by default."""
+        return self._qdot_prev * dt
 
     def _cond_after(self, dq_arm: np.ndarray) -> float:
         """Cond of the TCP Jacobian after an arm displacement (a scratch copy of the state)."""

@@ -147,8 +147,13 @@ class QPController(Controller):
         self.builder = ArmQPBuilder(robot, self.tasks, self.limits, p.damping)
         self.backend = make_backend(p.solver)
         self._dq = np.zeros(robot.model.nv)
+        self.fallback_backend = make_backend("daqp") if p.solver != "daqp" else None
+        """An exact active-set solver tried when the chosen backend fails."""
+        self.fallback_solves = 0
         self.acceleration_relaxations = 0
         """Steps where collision avoidance overrode the acceleration limit."""
+        self.margin_relaxations = 0
+        """Steps where the approach ate into a collision margin to keep the acceleration limit."""
         super().__init__(robot, leash, singularity, command_timeout)
 
     @property
@@ -158,6 +163,8 @@ class QPController(Controller):
 
     def _on_reset(self) -> None:
         self.backend.reset()
+        for limit in self.collision_limits:
+            limit.reset_motion()
         if self.acceleration_limit is not None:
             self.acceleration_limit.set_previous_velocity(self._qdot_prev)
 
@@ -168,8 +175,16 @@ class QPController(Controller):
         return jac[:, self._arm], R_world_tcp
 
     def _after_step(self, qdot: np.ndarray) -> None:
+        qdot_arm = qdot[self._arm]
         if self.acceleration_limit is not None:
-            self.acceleration_limit.set_previous_velocity(qdot[self._arm])
+            self.acceleration_limit.set_previous_velocity(qdot_arm)
+
+    def _stopping_displacement(self, dt: float) -> np.ndarray:
+        """Braking distance at the acceleration limits, plus one step of latency [rad]."""
+        v = self._qdot_prev
+        if self.acceleration_limit is None:
+            return v * dt
+        return v * np.abs(v) / (2.0 * self.robot.a_max) + v * dt
 
     def _collision_distance(self) -> tuple[float, float]:
         if not self.collision_limits:
@@ -188,6 +203,36 @@ class QPController(Controller):
             dq[self._arm] = np.clip(v * dt, np.minimum(lb, 0.0), np.maximum(ub, 0.0))
         return dq
 
+    def _solve_with_margin_slack(self, qp) -> np.ndarray | None:
+        """Solve with the collision rows' bounds raised by 1, 2, 4, ... mm (<= 90 % of the margin)."""
+        h0 = qp.h
+        max_slack = 0.9 * min(lim.minimum_distance_from_collisions for lim in self.collision_limits)
+        slack = 0.001
+        while slack <= max_slack + 1e-12:
+            qp.h = h0 + slack
+            x = self.backend.solve(qp)
+            if x is not None:
+                return x
+            slack *= 2.0
+        qp.h = h0
+        return None
+
+    def _solve_relaxed(self, qp, dt: float) -> np.ndarray | None:
+        """Solve with the acceleration box widened step by step around its centre."""
+        hard_lb, hard_ub = self.builder.hard_bounds(self.configuration, dt)
+        lo, hi = self.acceleration_limit.box_bounds(self.configuration, dt)
+        centre, half = 0.5 * (lo + hi), 0.5 * np.abs(hi - lo)
+        for widen in (2.0, 4.0, 8.0, 16.0, None):
+            if widen is None:
+                qp.lb, qp.ub = hard_lb, hard_ub
+            else:
+                qp.lb = np.minimum(np.maximum(hard_lb, centre - widen * half), hard_ub)
+                qp.ub = np.maximum(np.minimum(hard_ub, centre + widen * half), qp.lb)
+            x = self.backend.solve(qp)
+            if x is not None:
+                return x
+        return None
+
     def _solve(
         self, jac: np.ndarray, p_tcp: np.ndarray, quat_tcp: np.ndarray, dt: float
     ) -> SolveOutput:
@@ -195,16 +240,25 @@ class QPController(Controller):
         self.frame_task.set_target(SE3(wxyz_xyz=np.concatenate([target.quat, target.p])))
         qp = self.builder.build(self.configuration, dt)
         x = self.backend.solve(qp)
+        if x is None and self.fallback_backend is not None:
+            x = self.fallback_backend.solve(qp)  # e.g. OSQP hit max_iter: DAQP is exact
+            self.fallback_solves += x is not None
         if x is None and qp.G is not None and self.acceleration_limit is not None:
             # Collision rows and the acceleration box can conflict (a joint moving fast
-            # toward a contact cannot both stop in one step and stay within a_max):
-            # collision avoidance wins, the acceleration limit is relaxed for this step.
-            qp.lb, qp.ub = self.builder.hard_bounds(self.configuration, dt)
-            x = self.backend.solve(qp)
-            self.acceleration_relaxations += x is not None
+            # toward a contact cannot both keep its margin and stay within a_max). The
+            # minimum distances are margins, not contacts: first let the approach eat
+            # into the margin (up to 90 % of it), keeping the acceleration limit; only
+            # then widen the acceleration box (x2, x4, ..., then drop it).
+            x = self._solve_with_margin_slack(qp)
+            if x is not None:
+                self.margin_relaxations += 1
+            else:
+                x = self._solve_relaxed(qp, dt)
+                self.acceleration_relaxations += x is not None
         if x is None:
             return SolveOutput(self._dq, False)
         dq = self._dq.copy()
-        # Final guard: the bounds themselves (exact solvers already satisfy them).
-        dq[self._arm] = np.clip(x, np.minimum(qp.lb, 0.0), np.maximum(qp.ub, 0.0))
+        # Final guard: the bounds themselves (exact solvers already satisfy them; OSQP
+        # may leave tolerance-sized violations). lb <= ub always (see ArmQPBuilder).
+        dq[self._arm] = np.clip(x, qp.lb, qp.ub)
         return SolveOutput(dq, True)

@@ -20,12 +20,16 @@ import mink
 import mujoco
 import numpy as np
 
+from .acceleration_limit import braking_speed
+
 if TYPE_CHECKING:
     from controller.robot import Robot
 
 FLOOR_MIN_DISTANCE = 0.02
 SELF_MIN_DISTANCE = 0.015
 DETECTION_DISTANCE = 0.08
+BRAKING_DECELERATION = 1.0
+"""Deceleration [m/s^2] the approach to a collision is planned with."""
 GAIN = 0.1
 """Fraction of the remaining gap a pair may close per step: the approach slows
 smoothly (about 10 % per step), so braking stays within the acceleration limits."""
@@ -34,16 +38,48 @@ NEAR_DISTANCE = 0.04
 
 
 class CollisionLimit(mink.CollisionAvoidanceLimit):
-    """``mink.CollisionAvoidanceLimit`` in mink's displacement units, with distances.
+    """``mink.CollisionAvoidanceLimit`` in mink's displacement units, braking-aware.
 
     mink's limit returns ``h = gain (d - d_min) / dt``, a normal *velocity* bound,
     while ``build_ik``'s variable is the displacement ``dq = v dt`` (as in
     ``ConfigurationLimit``); this subclass multiplies ``h`` by ``dt`` so each step
-    closes at most ``gain`` of the remaining gap. It also records the smallest
-    distance among the pairs within detection range (``min_distance`` [m], inf if none).
+    closes at most ``gain`` of the remaining gap, and further caps the approach so it
+    can always brake at ``BRAKING_DECELERATION`` (discrete braking curve). The
+    detection distance grows with the arm's speed (``set_speed``), so a fast approach
+    is seen while it can still stop smoothly. It records the smallest distance among
+    the pairs in range (``min_distance`` [m], inf if none).
     """
 
     min_distance: float = float("inf")
+    base_detection_distance: float = DETECTION_DISTANCE
+    _geoms: np.ndarray | None = None
+    _xpos_prev: np.ndarray | None = None
+
+    def _update_detection_distance(self, configuration: mink.Configuration, dt: float) -> None:
+        """Widen the detection range by the stopping distance of the fastest geom.
+
+        Speed: over the last step, the largest displacement of a geom centre plus its
+        bounding radius times the angle it turned, with a 1.5x margin.
+        """
+        if self._geoms is None:
+            self._geoms = np.unique(np.array(self.geom_id_pairs, dtype=int).ravel())
+            self._rbound = self.model.geom_rbound[self._geoms]
+        data = configuration.data
+        xpos = data.geom_xpos[self._geoms]
+        xmat = data.geom_xmat[self._geoms]
+        speed = 0.0
+        if self._xpos_prev is not None:
+            moved = np.sqrt(((xpos - self._xpos_prev) ** 2).sum(axis=1))
+            cos_turn = 0.5 * ((xmat * self._xmat_prev).sum(axis=1) - 1.0)
+            turned = np.arccos(np.clip(cos_turn, -1.0, 1.0))
+            speed = 1.5 * float((moved + self._rbound * turned).max()) / dt
+        self._xpos_prev, self._xmat_prev = xpos, xmat
+        stop = speed * speed / (2.0 * BRAKING_DECELERATION)
+        self.collision_detection_distance = self.base_detection_distance + stop + 2.0 * speed * dt
+
+    def reset_motion(self) -> None:
+        """Forget the previous geom positions (after a jump in configuration)."""
+        self._xpos_prev = None
 
     def compute_qp_inequalities(
         self, configuration: mink.Configuration, dt: float
@@ -51,17 +87,20 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """Rows ``G dq <= h`` with ``h`` in [m] of normal displacement (inactive if no
         pair is within detection range: mink's own broadphase decides).
         """
+        self._update_detection_distance(configuration, dt)
         if len(self._broadphase_survivors(configuration.data)) == 0:
             self.min_distance = float("inf")
             return mink.Constraint()
         G, h = super().compute_qp_inequalities(configuration, dt)
         finite = np.isfinite(h)
-        h = np.where(finite, (h - self.bound_relaxation) * dt + self.bound_relaxation, h)
-        if finite.any():
-            gap = (h[finite] - self.bound_relaxation) / self.gain
-            self.min_distance = float(gap.min()) + self.minimum_distance_from_collisions
-        else:
+        if not finite.any():
             self.min_distance = float("inf")
+            return mink.Constraint(G=G, h=h)
+        gap = (h[finite] - self.bound_relaxation) * dt / self.gain  # d - d_min [m]
+        self.min_distance = float(gap.min()) + self.minimum_distance_from_collisions
+        braking = braking_speed(gap, BRAKING_DECELERATION, dt) * dt
+        h = h.copy()
+        h[finite] = np.minimum(self.gain * gap, braking) + self.bound_relaxation
         return mink.Constraint(G=G, h=h)
 
 

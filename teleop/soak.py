@@ -1,0 +1,220 @@
+"""``python -m teleop.soak``: hours of random teleop through the QP, with faults.
+
+Random held-key sessions from a seed, at 60 Hz, through the QP controller (all
+limits on). The stream mixes: ordinary keys (0-2 at a time, 0.3-2 s), long pushes
+(4-10 s, often at 2-4x speed) into every singular direction, the joint limits and the
+floor, NaN/inf and absurd (100 m/s) commands, input stalls (no fresh command for
+0.05-0.5 s), and returns home. Counts what must never happen: joint position
+violations beyond 1e-6 rad, velocity and acceleration violations beyond solver
+tolerance, NaN, unhandled exceptions; and what is handled (QP failures -> safe hold).
+Memory: peak RSS at the end of minute 1 vs the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from controller import QPController, Robot, Status, load_robot
+
+from .keymap import MOTION_KEYS, twist_from_keys
+
+POS_TOL = 1e-6
+"""[rad] beyond a position limit counts as a violation."""
+REL_TOL = 1e-6
+"""Relative tolerance on the velocity and acceleration limits (solver tolerance)."""
+
+
+@dataclass
+class SoakCounts:
+    """What the soak counted."""
+
+    solver: str
+    steps: int = 0
+    position_violations: int = 0
+    velocity_violations: int = 0
+    acceleration_violations: int = 0
+    nan_steps: int = 0
+    exceptions: int = 0
+    qp_failures_handled: int = 0
+    invalid_commands_held: int = 0
+    timeouts: int = 0
+    fallback_solves: int = 0
+    """Steps the chosen solver failed and DAQP solved instead."""
+    margin_relaxations: int = 0
+    """Steps an approach used part of a collision margin to keep the acceleration limit."""
+    acceleration_relaxations: int = 0
+    min_collision_distance_m: float = float("inf")
+    """Smallest distance of a monitored pair seen (margins: 0.02 floor, 0.015 self)."""
+    contacts: int = 0
+    """Steps with a monitored pair at distance <= 0 (must be 0)."""
+    worst_position_violation_rad: float = 0.0
+    worst_velocity_ratio: float = 0.0
+    worst_acceleration_ratio: float = 0.0
+    rss_minute1_mib: float = 0.0
+    rss_end_mib: float = 0.0
+    wall_s: float = 0.0
+
+
+def command_stream(seed: int, rate: float):
+    """Yield (twist or None, home) per tick forever: the soak's random session."""
+    rng = np.random.default_rng(seed)
+    keys = sorted(MOTION_KEYS)
+    pushes = [
+        ("w",),
+        ("q",),
+        ("e",),
+        ("s",),
+        ("a",),
+        ("d",),
+        ("w", "q"),
+        ("w", "e"),
+        ("up",),
+        ("left",),
+        ("z",),
+        ("w", "up"),
+        ("e", "left"),
+    ]
+    while True:
+        kind = rng.random()
+        if kind < 0.55:  # ordinary teleop
+            held = tuple(rng.choice(keys, size=rng.integers(0, 3), replace=False).tolist())
+            scale, n = 1.0, round(rng.uniform(0.3, 2.0) * rate)
+        elif kind < 0.85:  # long push into a limit, a singular direction or the floor
+            held = pushes[rng.integers(len(pushes))]
+            scale, n = float(rng.choice([1.0, 2.0, 4.0])), round(rng.uniform(4.0, 10.0) * rate)
+        elif kind < 0.90:  # bad commands
+            bad = np.full(6, rng.choice([np.nan, np.inf, -np.inf, 100.0, -1e6]))
+            for _ in range(round(rng.uniform(0.05, 0.5) * rate)):
+                yield bad, False
+            continue
+        elif kind < 0.96:  # input stall: no fresh command
+            for _ in range(round(rng.uniform(0.05, 0.5) * rate)):
+                yield None, False
+            continue
+        else:  # return home
+            yield np.zeros(6), True
+            continue
+        twist = twist_from_keys(held, 0.15 * scale, 0.5 * scale)
+        for _ in range(n):
+            yield twist, False
+
+
+def _rss_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def soak(
+    robot: Robot,
+    solver: str,
+    minutes: float,
+    seed: int = 0,
+    rate: float = 60.0,
+    progress: bool = False,
+) -> SoakCounts:
+    """Run the soak for ``minutes`` of simulated time; return the counts."""
+    dt = 1.0 / rate
+    ctrl = QPController(robot, solver=solver)
+    counts = SoakCounts(solver=solver)
+    n_steps = round(minutes * 60.0 * rate)
+    minute = round(60.0 * rate)
+    qdot_prev = np.zeros(robot.n_arm)
+    homing = False
+    stream = command_stream(seed, rate)
+    t0 = time.perf_counter()
+    for k in range(n_steps):
+        twist, home = next(stream)
+        homing = (homing or home) and (twist is None or not np.any(twist))
+        try:
+            r = ctrl.move_toward(robot.q_home, dt) if homing else ctrl.step(twist, dt)
+        except Exception:
+            counts.exceptions += 1
+            continue
+        homing = homing and r.status is Status.HOMING
+        counts.steps += 1
+        qdot = r.qdot[robot.dof_idx]
+        if not (np.isfinite(r.q).all() and np.isfinite(qdot).all()):
+            counts.nan_steps += 1
+            continue
+        violation = max(0.0, -r.limit_margin)
+        vel = float(np.max(np.abs(qdot) / robot.v_max))
+        acc = float(np.max(np.abs(qdot - qdot_prev) / (robot.a_max * dt)))
+        counts.position_violations += violation > POS_TOL
+        counts.velocity_violations += vel > 1.0 + REL_TOL
+        counts.acceleration_violations += acc > 1.0 + REL_TOL
+        counts.worst_position_violation_rad = max(counts.worst_position_violation_rad, violation)
+        counts.worst_velocity_ratio = max(counts.worst_velocity_ratio, vel)
+        counts.worst_acceleration_ratio = max(counts.worst_acceleration_ratio, acc)
+        counts.qp_failures_handled += r.status is Status.QP_FAILED
+        counts.invalid_commands_held += r.status is Status.INVALID_COMMAND
+        counts.timeouts += r.status is Status.COMMAND_TIMEOUT
+        distance = min((lim.min_distance for lim in ctrl.collision_limits), default=float("inf"))
+        counts.min_collision_distance_m = min(counts.min_collision_distance_m, distance)
+        counts.contacts += distance <= 0.0
+        qdot_prev = qdot
+        if k + 1 == minute:
+            counts.rss_minute1_mib = _rss_mib()
+        if progress and (k + 1) % (10 * minute) == 0:
+            print(
+                f"  {solver}: {(k + 1) / minute:.0f} of {minutes:g} simulated minutes",
+                file=sys.stderr,
+            )
+    counts.rss_end_mib = _rss_mib()
+    counts.fallback_solves = ctrl.fallback_solves
+    counts.margin_relaxations = ctrl.margin_relaxations
+    counts.acceleration_relaxations = ctrl.acceleration_relaxations
+    if not counts.rss_minute1_mib:
+        counts.rss_minute1_mib = counts.rss_end_mib
+    counts.wall_s = time.perf_counter() - t0
+    return counts
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the soak for each solver and print the counts; exit 1 if anything failed."""
+    p = argparse.ArgumentParser(
+        prog="python -m teleop.soak",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--minutes", type=float, default=60.0, help="simulated minutes per solver")
+    p.add_argument("--solvers", default="daqp,osqp")
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args(argv)
+    if not (np.isfinite(args.minutes) and args.minutes > 0):
+        p.error("--minutes must be > 0")
+    robot = load_robot("panda")
+    ok = True
+    for solver in args.solvers.split(","):
+        c = soak(robot, solver, args.minutes, args.seed, progress=True)
+        growth = c.rss_end_mib - c.rss_minute1_mib
+        bad = (
+            c.position_violations
+            + c.velocity_violations
+            + c.acceleration_violations
+            + c.nan_steps
+            + c.exceptions
+            + c.contacts
+        )
+        ok &= bad == 0 and growth < 5.0
+        print(
+            f"\nSoak {solver}: {c.steps} steps ({args.minutes:g} simulated min, {c.wall_s:.0f} s wall)"
+        )
+        for key, value in asdict(c).items():
+            if key not in ("solver", "steps", "wall_s"):
+                print(
+                    f"  {key:<32} {value:.6g}"
+                    if isinstance(value, float)
+                    else f"  {key:<32} {value}"
+                )
+        print(f"  {'rss_growth_minute1_to_end_mib':<32} {growth:.2f}")
+    print("\nPASS" if ok else "\nFAIL")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

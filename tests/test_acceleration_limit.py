@@ -1,0 +1,106 @@
+"""The joint acceleration limit, tested like mink tests its own limits."""
+
+import mink
+import numpy as np
+import pytest
+
+from controller import QPController
+from tasks.acceleration_limit import AccelerationLimit, brake, braking_speed
+
+DT = 1 / 60
+
+
+@pytest.fixture
+def limit(panda):
+    return AccelerationLimit(panda)
+
+
+def test_dimensions_and_rows_match_the_box(panda, limit):
+    conf = mink.Configuration(panda.model, panda.q_home)
+    limit.set_previous_velocity(np.linspace(-1, 1, 7))
+    G, h = limit.compute_qp_inequalities(conf, DT)
+    assert G.shape == (14, panda.model.nv) and h.shape == (14,)
+    lo, hi = limit.box_bounds(conf, DT)
+    np.testing.assert_allclose(h[:7], hi)
+    np.testing.assert_allclose(h[7:], -lo)
+    np.testing.assert_array_equal(G[:7, panda.dof_idx], np.eye(7))
+    np.testing.assert_array_equal(G[:, 7:], 0.0)  # fingers free
+
+
+def test_from_rest_and_from_motion(panda, limit):
+    conf = mink.Configuration(panda.model, panda.q_home)  # far from every limit
+    lo, hi = limit.box_bounds(conf, DT)
+    np.testing.assert_allclose(hi, panda.a_max * DT * DT)
+    np.testing.assert_allclose(lo, -panda.a_max * DT * DT)
+    v = np.array([0.5, -0.5, 1.0, 0.0, 0.2, -0.2, 1.5])
+    limit.set_previous_velocity(v)
+    lo, hi = limit.box_bounds(conf, DT)
+    np.testing.assert_allclose(hi / DT, v + panda.a_max * DT)
+    np.testing.assert_allclose(lo / DT, v - panda.a_max * DT)
+
+
+def test_braking_speed_stops_within_the_distance():
+    a, dt = np.array([7.5]), DT
+    for d in [0.0, 1e-4, 0.003, 0.05, 0.4]:
+        v = float(braking_speed(np.array([d]), a, dt)[0])
+        travelled = 0.0
+        while v > 1e-12:  # brake at a_max every step
+            travelled += v * dt
+            v = float(brake(np.array([v]), a, dt)[0])
+        assert travelled <= d + 1e-12
+        v_more = float(braking_speed(np.array([d]), a, dt)[0]) + a[0] * dt
+        assert v_more * (v_more / (a[0] * dt) + 1) * dt / 2 > d  # the bound is tight to a step
+
+
+def test_near_a_limit_the_speed_toward_it_is_capped(panda, limit):
+    q = panda.q_home.copy()
+    q[3] = panda.q_max[3] - 0.01  # joint 4, 1 cm from its upper limit
+    conf = mink.Configuration(panda.model, q)
+    limit.set_previous_velocity(np.zeros(7))
+    _, hi = limit.box_bounds(conf, DT)
+    assert hi[3] / DT <= braking_speed(np.array([0.9 * 0.01]), panda.a_max[3:4], DT)[0] + 1e-12
+
+
+def test_never_infeasible_from_feasible_states(panda):
+    """Random states (q inside the limits, |qdot| <= v_max): the bounds are never empty
+    and the QP with position, velocity and acceleration limits always has a step."""
+    ctrl = QPController(panda, collision_avoidance=False)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        q = panda.q_home.copy()
+        q[panda.qpos_idx] = rng.uniform(panda.q_min, panda.q_max)
+        qdot = rng.uniform(-1, 1, 7) * panda.v_max
+        ctrl.reset(q, qdot_arm=qdot)
+        ctrl.frame_task.set_target(ctrl.T_world_tcp)
+        lb, ub = ctrl.builder.bounds(ctrl.configuration, DT)
+        assert np.all(lb <= ub)
+        assert ctrl.backend.solve(ctrl.builder.build(ctrl.configuration, DT)) is not None
+
+
+def test_qp_respects_acceleration_limits_through_hard_commands(panda):
+    ctrl = QPController(panda)
+    prev = np.zeros(7)
+    worst = 0.0
+    for k in range(600):  # sudden reversals at the Cartesian speed limit
+        twist = np.array([1.7, 0, 0, 0, 0, 2.5]) * (1 if (k // 40) % 2 else -1)
+        r = ctrl.step(twist, DT)
+        qdot = r.qdot[panda.dof_idx]
+        worst = max(worst, float(np.max(np.abs(qdot - prev) / (panda.a_max * DT))))
+        prev = qdot
+    assert worst <= 1.0 + 1e-6
+    assert ctrl.acceleration_relaxations == 0
+
+
+def test_conflicts_with_collision_rows_have_a_defined_fallback(panda):
+    """Random fast states, some near or in collision: the step never fails and stays
+    finite; conflicts are resolved by margin slack, then a wider acceleration box."""
+    ctrl = QPController(panda)
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        q = panda.q_home.copy()
+        q[panda.qpos_idx] = rng.uniform(panda.q_min, panda.q_max)
+        ctrl.reset(q, qdot_arm=rng.uniform(-1, 1, 7) * panda.v_max)
+        r = ctrl.step(rng.normal(0, 0.3, 6), DT)
+        assert np.isfinite(r.q).all() and np.isfinite(r.qdot).all()
+        assert r.limit_margin >= -1e-6
+        assert r.vel_ratio <= 1.0 + 1e-6

@@ -1,0 +1,80 @@
+import mujoco
+import numpy as np
+import pytest
+
+from controller import QPController, Status
+from tasks.collision import (
+    FLOOR_MIN_DISTANCE,
+    SELF_MIN_DISTANCE,
+    CollisionLimit,
+)
+
+DT = 1 / 60
+
+
+def _floor_distance(panda, q):
+    m = panda.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = q
+    mujoco.mj_forward(m, d)
+    fromto = np.zeros(6)
+    geoms = [
+        g
+        for g in range(m.ngeom)
+        if m.body(m.geom_bodyid[g]).name in ("hand", "left_finger", "right_finger")
+    ]
+    return min(mujoco.mj_geomDistance(m, d, 0, g, 1.0, fromto) for g in geoms)
+
+
+def test_pushing_into_the_floor_stops_above_it_and_sliding_still_works(panda):
+    ctrl = QPController(panda)
+    statuses = set()
+    for _ in range(300):  # 5 s down at 0.15 m/s: far past the floor
+        statuses.add(ctrl.step(np.array([0, 0, -0.15, 0, 0, 0]), DT).status)
+    assert _floor_distance(panda, ctrl.q) >= FLOOR_MIN_DISTANCE - 1e-4
+    assert Status.HALTED_FOR_COLLISION in statuses
+    y0 = ctrl.T_world_tcp.translation()[1]
+    for _ in range(120):  # 2 s tangent to the floor
+        ctrl.step(np.array([0, 0.1, 0, 0, 0, 0]), DT)
+    assert ctrl.T_world_tcp.translation()[1] - y0 > 0.15  # most of the commanded 0.2 m
+    assert _floor_distance(panda, ctrl.q) >= FLOOR_MIN_DISTANCE - 1e-4
+
+
+def test_plain_qp_without_collision_limits_goes_through_the_floor(panda):
+    ctrl = QPController(panda, collision_avoidance=False)
+    for _ in range(300):
+        ctrl.step(np.array([0, 0, -0.15, 0, 0, 0]), DT)
+    assert _floor_distance(panda, ctrl.q) < 0.0  # so the test above can fail
+
+
+def test_folding_the_wrist_onto_the_base_keeps_the_self_margin(panda):
+    ctrl = QPController(panda)
+    limits = ctrl.collision_limits
+    closest = np.inf
+    for _ in range(400):  # pull the hand back and down toward the base
+        ctrl.step(np.array([-0.15, 0, -0.1, 0, 0, 0]), DT)
+        closest = min(closest, limits[1].min_distance)
+    assert closest < 0.05, "the scenario never came near a self-collision"
+    assert closest >= SELF_MIN_DISTANCE - 1e-3
+
+
+def test_limit_works_in_displacement_units(panda):
+    """mink's bound is gain (d - d_min) / dt (a velocity); ours bounds the step's
+    displacement by gain (d - d_min), capped by the braking curve."""
+    import mink
+
+    ctrl = QPController(panda)
+    for _ in range(150):  # bring the hand within range of the floor
+        ctrl.step(np.array([0, 0, -0.15, 0, 0, 0]), DT)
+    floor_limit = ctrl.collision_limits[0]
+    assert isinstance(floor_limit, CollisionLimit)
+    conf = ctrl.configuration
+    G_raw, h_raw = mink.CollisionAvoidanceLimit.compute_qp_inequalities(floor_limit, conf, DT)
+    G, h = floor_limit.compute_qp_inequalities(conf, DT)
+    finite = np.isfinite(h_raw)
+    assert finite.any(), "no pair in range"
+    np.testing.assert_array_equal(G, G_raw)
+    gap = h_raw[finite] * DT / floor_limit.gain  # d - d_min [m]
+    assert np.all(h[finite] <= floor_limit.gain * gap + 1e-12)
+    assert np.all(h[finite] >= 0.0)
+    assert floor_limit.min_distance == pytest.approx(gap.min() + FLOOR_MIN_DISTANCE)

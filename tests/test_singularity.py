@@ -1,0 +1,73 @@
+"""Direction-aware singularity slowdown (MoveIt Servo's thresholds)."""
+
+import numpy as np
+import pytest
+
+from controller import DLSController, InvalidParameterError, QPController, Status
+from controller.singularity import SingularityParams, singularity_scale
+
+DT = 1 / 60
+
+
+def test_scale_below_between_and_above_thresholds():
+    p = SingularityParams(lower=80, hard_stop=400, leaving_multiplier=2)
+    jac = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 0.01])
+    jac = np.hstack([jac, np.zeros((6, 1))])
+    toward = np.array([0, 0, 0, 0, 0, 1.0])  # along the smallest singular direction
+    grows = lambda dq: 1e9  # noqa: E731 - moving along +u_min raises cond
+    assert singularity_scale(jac, 50, toward, p, grows) == (1.0, Status.TRACKING)
+    s, st = singularity_scale(jac, 240, toward, p, grows)
+    assert st is Status.DECELERATING_TOWARD_SINGULARITY and s == pytest.approx(0.5)
+    assert singularity_scale(jac, 400, toward, p, grows) == (0.0, Status.HALTED_AT_SINGULARITY)
+    # The same command leaving: the relaxed threshold 800 applies.
+    s, st = singularity_scale(jac, 400, -toward, p, grows)
+    assert st is Status.LEAVING_SINGULARITY and s == pytest.approx(1 - 320 / 720)
+    # If +u_min lowers cond, the direction flips.
+    shrinks = lambda dq: 0.0  # noqa: E731
+    assert singularity_scale(jac, 240, toward, p, shrinks)[1] is Status.LEAVING_SINGULARITY
+
+
+def test_thresholds_are_validated():
+    with pytest.raises(InvalidParameterError):
+        SingularityParams(lower=500, hard_stop=400)
+
+
+def test_free_workspace_is_never_slowed(panda):
+    ctrl = QPController(panda)
+    for k in range(600):  # the Day 3 circle, 10 s
+        w = 2 * np.pi / 5
+        v = 0.08 * w * np.array([0, -np.sin(w * k * DT), np.cos(w * k * DT)])
+        r = ctrl.step(np.r_[v, 0, 0, 0], DT)
+        assert r.cond < ctrl.singularity.lower
+        assert r.status is Status.TRACKING
+
+
+def test_pushing_into_the_stretch_slows_then_halts_and_leaving_is_allowed(panda):
+    ctrl = QPController(panda)
+    seen = []
+    cond = []
+    for _ in range(600):  # hold +x up: into the fully stretched arm
+        r = ctrl.step(np.array([0.15, 0, 0.15, 0, 0, 0]), DT)
+        seen.append(r.status)
+        cond.append(r.cond)
+    assert Status.DECELERATING_TOWARD_SINGULARITY in seen
+    assert max(cond) < ctrl.singularity.hard_stop * 1.05  # never goes deep in
+    assert max(cond) >= ctrl.singularity.lower  # and it did get close: cond asserted
+    p_stuck = ctrl.T_world_tcp.translation()
+    for _ in range(60):  # back out
+        r = ctrl.step(np.array([-0.15, 0, -0.15, 0, 0, 0]), DT)
+    moved = np.linalg.norm(ctrl.T_world_tcp.translation() - p_stuck)
+    assert moved > 0.05, "could not leave the singularity"
+    assert r.cond < max(cond)
+
+
+def test_dls_baseline_has_it_off_by_default_but_can_turn_it_on(panda):
+    plain = DLSController(panda)
+    guarded = DLSController(panda, singularity=SingularityParams())
+    assert plain.singularity is None
+    c_plain, c_guarded = [], []
+    for _ in range(420):
+        c_plain.append(plain.step(np.array([0.15, 0, 0, 0, 0, 0]), DT).cond)
+        c_guarded.append(guarded.step(np.array([0.15, 0, 0, 0, 0, 0]), DT).cond)
+    assert max(c_plain) > 500
+    assert max(c_guarded) < 500

@@ -1,0 +1,18 @@
+"""A few simulated minutes of the soak (the hour is ``python -m teleop.soak``)."""
+
+import pytest
+
+from teleop.soak import soak
+
+
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_random_teleop_with_faults_keeps_every_limit(panda, solver):
+    c = soak(panda, solver, minutes=3.0, seed=1)
+    assert c.steps == 3 * 60 * 60
+    assert c.exceptions == 0 and c.nan_steps == 0
+    assert c.position_violations == 0, c.worst_position_violation_rad
+    assert c.velocity_violations == 0, c.worst_velocity_ratio
+    assert c.acceleration_violations == 0, c.worst_acceleration_ratio
+    assert c.contacts == 0
+    assert c.invalid_commands_held > 0 and c.timeouts > 0  # the faults were exercised
+    assert c.rss_end_mib - c.rss_minute1_mib < 5.0

@@ -1,0 +1,53 @@
+"""Command timeout (MoveIt Servo's incoming_command_timeout) and a dying key listener."""
+
+import numpy as np
+
+from controller import DLSController, QPController, Status
+from teleop.session import Session
+
+DT = 1 / 60
+
+
+def test_stall_repeats_the_command_then_decelerates_and_resumes(panda):
+    ctrl = QPController(panda)
+    v = np.array([0, 0.15, 0, 0, 0, 0])
+    for _ in range(60):
+        ctrl.step(v, DT)
+    statuses, speeds = [], []
+    prev = ctrl.qdot_arm
+    for _ in range(60):  # 1 s without a fresh command
+        r = ctrl.step(None, DT)
+        statuses.append(r.status)
+        qdot = r.qdot[panda.dof_idx]
+        assert np.all(np.abs(qdot - prev) <= panda.a_max * DT * (1 + 1e-6))  # within a_max
+        prev = qdot
+        speeds.append(np.abs(qdot).max())
+    # The last command carries on for the 0.1 s timeout (6 ticks), then it times out.
+    assert all(s is not Status.COMMAND_TIMEOUT for s in statuses[:6])
+    assert all(s is Status.COMMAND_TIMEOUT for s in statuses[7:])
+    assert speeds[-1] < 1e-9, "the arm did not come to rest"
+    assert speeds[8] < speeds[5]
+    r = ctrl.step(v, DT)
+    assert r.status is Status.TRACKING and np.abs(r.qdot).max() > 0
+
+
+def test_dls_times_out_too(panda):
+    ctrl = DLSController(panda)
+    ctrl.step(np.array([0.1, 0, 0, 0, 0, 0]), DT)
+    for _ in range(10):
+        r = ctrl.step(None, DT)
+    assert r.status is Status.COMMAND_TIMEOUT
+    assert np.abs(r.qdot).max() < 1e-9
+
+
+def test_a_dead_listener_stops_the_arm(panda):
+    """The teleop loop passes fresh=keyboard.alive: a dead thread is a stalled input."""
+    session = Session(panda, {"qp": QPController(panda)}, "qp")
+    for _ in range(30):
+        session.tick({"w"})
+    for _ in range(30):
+        r = session.tick((), fresh=False)
+    assert r.status is Status.COMMAND_TIMEOUT
+    assert np.abs(r.qdot).max() < 1e-9
+    log = session.log.arrays()
+    assert log["fresh"][-1] == 0.0 and log["fresh"][0] == 1.0
