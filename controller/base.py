@@ -197,6 +197,21 @@ class Controller(abc.ABC):
     def _after_step(self, qdot: np.ndarray) -> None:
         """Hook: the joint velocity (nv,) just applied [rad/s]."""
 
+    def _speed_limits(self) -> tuple[float, float]:
+        """Cartesian speed caps [m/s, rad/s]: the robot's, lowered near a collision.
+
+        Within ``NEAR_DISTANCE`` of a collision (as of the last step) the caps drop to
+        ``NEAR_COLLISION_SPEEDS``: the collision bounds are first order, and a fast
+        rotation sweeping the hand toward an obstacle changes them faster than the arm
+        can brake within its acceleration limits.
+        """
+        from tasks.collision import NEAR_COLLISION_SPEEDS, NEAR_DISTANCE
+
+        v_lin, v_ang = self.robot.v_cartesian_max
+        if self._collision_distance()[0] < NEAR_DISTANCE:
+            return min(v_lin, NEAR_COLLISION_SPEEDS[0]), min(v_ang, NEAR_COLLISION_SPEEDS[1])
+        return v_lin, v_ang
+
     def _collision_distance(self) -> tuple[float, float]:
         """(smallest distance to a collision [m], its minimum allowed distance [m])."""
         return float("inf"), 0.0
@@ -232,7 +247,7 @@ class Controller(abc.ABC):
             if not np.isfinite(twist).all():
                 return self._hold(Status.INVALID_COMMAND, dt, np.zeros(6), False, t0)
             self._since_command = 0.0
-        twist, clipped = clip_twist(twist, *self.robot.v_cartesian_max)
+        twist, clipped = clip_twist(twist, *self._speed_limits())
         if twist_world is not None:
             self._last_twist = twist
         jac, R_world_jac = self._step_jacobian()
@@ -353,8 +368,12 @@ class Controller(abc.ABC):
         v = np.clip(v, self._qdot_prev - robot.a_max * dt, self._qdot_prev + robot.a_max * dt)
         dq_arm = v * dt
         done = bool(np.all(np.abs(remaining) < 1e-9))
-        small = np.abs(remaining) <= robot.a_max * dt * dt
-        dq_arm = np.where(small, remaining, dq_arm)  # the last sliver: land exactly
+        # The last sliver: land exactly, if that is within the acceleration limits.
+        a_dt = robot.a_max * dt
+        small = (np.abs(remaining) <= a_dt * dt) & (
+            np.abs(remaining / dt - self._qdot_prev) <= a_dt
+        )
+        dq_arm = np.where(small, remaining, dq_arm)
         q[robot.qpos_idx] += dq_arm
         self.configuration.update(q)
         self.target.reset_to(*self.tcp_pose_arrays())

@@ -203,19 +203,32 @@ class QPController(Controller):
             dq[self._arm] = np.clip(v * dt, np.minimum(lb, 0.0), np.maximum(ub, 0.0))
         return dq
 
-    def _solve_with_margin_slack(self, qp) -> np.ndarray | None:
-        """Solve with the collision rows' bounds raised by 1, 2, 4, ... mm (<= 90 % of the margin)."""
-        h0 = qp.h
-        max_slack = 0.9 * min(lim.minimum_distance_from_collisions for lim in self.collision_limits)
-        slack = 0.001
-        while slack <= max_slack + 1e-12:
-            qp.h = h0 + slack
-            x = self.backend.solve(qp)
-            if x is not None:
-                return x
-            slack *= 2.0
-        qp.h = h0
-        return None
+    def _solve_with_margin_slack(self, qp, dt: float) -> np.ndarray | None:
+        """Solve letting the approach use 1, 2, 4, ... mm of the collision margins
+        (at most 90 % of them: the arm stays clear of contact).
+        """
+        found = None
+        try:
+            for limit in self.collision_limits:
+                limit.margin_slack = 0.0
+            slack = 0.001
+            while found is None:
+                for limit in self.collision_limits:
+                    limit.margin_slack = min(slack, 0.9 * limit.minimum_distance_from_collisions)
+                relaxed = self.builder.build(self.configuration, dt)
+                found = self.backend.solve(relaxed)
+                if all(
+                    lim.margin_slack >= 0.9 * lim.minimum_distance_from_collisions - 1e-12
+                    for lim in self.collision_limits
+                ):
+                    break
+                slack *= 2.0
+        finally:
+            for limit in self.collision_limits:
+                limit.margin_slack = 0.0
+        if found is not None:
+            qp.lb, qp.ub = relaxed.lb, relaxed.ub
+        return found
 
     def _solve_relaxed(self, qp, dt: float) -> np.ndarray | None:
         """Solve with the acceleration box widened step by step around its centre."""
@@ -249,7 +262,7 @@ class QPController(Controller):
             # minimum distances are margins, not contacts: first let the approach eat
             # into the margin (up to 90 % of it), keeping the acceleration limit; only
             # then widen the acceleration box (x2, x4, ..., then drop it).
-            x = self._solve_with_margin_slack(qp)
+            x = self._solve_with_margin_slack(qp, dt)
             if x is not None:
                 self.margin_relaxations += 1
             else:

@@ -34,6 +34,8 @@ GAIN = 0.1
 """Fraction of the remaining gap a pair may close per step: the approach slows
 smoothly (about 10 % per step), so braking stays within the acceleration limits."""
 NEAR_DISTANCE = 0.04
+NEAR_COLLISION_SPEEDS = (0.25, 0.6)
+"""Cartesian speed caps [m/s, rad/s] within NEAR_DISTANCE of a collision."""
 """Closer than this [m] the step status says "near collision"."""
 
 
@@ -52,6 +54,9 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
 
     min_distance: float = float("inf")
     base_detection_distance: float = DETECTION_DISTANCE
+    margin_slack: float = 0.0
+    """How much of the minimum distance [m] the approach may use this step (0 normally;
+    the controller raises it only when the limits conflict, never to the full margin)."""
     _geoms: np.ndarray | None = None
     _xpos_prev: np.ndarray | None = None
 
@@ -96,12 +101,33 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         if not finite.any():
             self.min_distance = float("inf")
             return mink.Constraint(G=G, h=h)
+        rows = np.flatnonzero(finite)
         gap = (h[finite] - self.bound_relaxation) * dt / self.gain  # d - d_min [m]
+        inside = gap <= 0.0  # mink clamps the bound inside the margin: measure those pairs
+        if inside.any():
+            gap[inside] = self._true_distances(configuration, rows[inside]) - (
+                self.minimum_distance_from_collisions
+            )
         self.min_distance = float(gap.min()) + self.minimum_distance_from_collisions
+        gap = gap + self.margin_slack
         braking = braking_speed(gap, BRAKING_DECELERATION, dt) * dt
         h = h.copy()
-        h[finite] = np.minimum(self.gain * gap, braking) + self.bound_relaxation
+        # Inside the (possibly slackened) margin: no further approach (mink's rule).
+        h[rows] = np.maximum(np.minimum(self.gain * gap, braking), 0.0) + self.bound_relaxation
         return mink.Constraint(G=G, h=h)
+
+    def _true_distances(self, configuration: mink.Configuration, rows: np.ndarray) -> np.ndarray:
+        """Signed distances [m] of the pairs behind ``rows`` (mj_geomDistance)."""
+        fromto = np.empty(6)
+        distmax = self.collision_detection_distance
+        return np.array(
+            [
+                mujoco.mj_geomDistance(
+                    self.model, configuration.data, *self.geom_id_pairs[i], distmax, fromto
+                )
+                for i in rows
+            ]
+        )
 
 
 def _collision_geoms(model, bodies: list[str]) -> list[int]:

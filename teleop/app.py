@@ -59,6 +59,12 @@ def _rate(text: str) -> float:
     return value
 
 
+def _mp4(text: str) -> str:
+    if not text.lower().endswith(".mp4"):
+        raise argparse.ArgumentTypeError(f"--record takes a .mp4 path, got {text!r}")
+    return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line (these flag names are a stable interface)."""
     import qpsolvers
@@ -106,6 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--record",
+        type=_mp4,
         default=None,
         metavar="PATH.mp4",
         help="render an offscreen video of the session (HUD burned in)",

@@ -39,6 +39,10 @@ from .ab import make_pair, run_one  # noqa: E402
 from .scenarios import build_scenarios  # noqa: E402
 from .session import Session  # noqa: E402
 
+CORE_PROBLEM = {"acceleration_limits": False, "collision_avoidance": False, "singularity": None}
+"""The problem the performance targets are set on: TCP frame task, posture, position
+and velocity limits. "Full safety" adds acceleration limits, floor and self-collision
+avoidance and the singularity slowdown (the teleop default)."""
 RATE = 60.0
 DT = 1.0 / RATE
 WARMUP = 120
@@ -71,7 +75,7 @@ class MinkSolveIK:
     """Reference: plain ``mink.solve_ik`` through qpsolvers (what mink's examples do)."""
 
     def __init__(self, robot: Robot, solver: str):
-        self.inner = QPController(robot, solver="daqp")
+        self.inner = QPController(robot, solver="daqp", **CORE_PROBLEM)
         self.robot, self.solver = robot, solver
         # mink's own PostureTask, not this project's cached subclass.
         posture = mink.PostureTask(robot.model, cost=self.inner.tasks[1].cost.copy())
@@ -115,7 +119,9 @@ def bench_controllers(robot: Robot, twists, include_reference: bool) -> dict[str
     for solver in ("daqp", "osqp", "quadprog", "proxqp"):
         if solver in qpsolvers.available_solvers:
             label = "QP osqp (persistent, warm)" if solver == "osqp" else f"QP {solver}"
-            variants[label] = QPController(robot, solver=solver)
+            variants[label] = QPController(robot, solver=solver, **CORE_PROBLEM)
+    for solver in ("daqp", "osqp"):
+        variants[f"QP {solver}, full safety"] = QPController(robot, solver=solver)
     if include_reference:
         variants["ref: mink.solve_ik daqp"] = MinkSolveIK(robot, "daqp")
         variants["ref: mink.solve_ik osqp (qpsolvers)"] = MinkSolveIK(robot, "osqp")
@@ -284,10 +290,14 @@ def bench_teleop_tick(robot: Robot, twists) -> np.ndarray:
 
 def bench_ab_throughput(robot: Robot) -> dict[str, float]:
     """Simulated seconds per wall second, one controller, kinematic mode."""
-    args = ab_parser().parse_args([])
     scenario = build_scenarios(RATE)["random"]()
+    controllers = {
+        "DLS": DLSController(robot),
+        "QP daqp (core problem)": QPController(robot, **CORE_PROBLEM),
+        "QP daqp, full safety": QPController(robot),
+    }
     out = {}
-    for key, ctrl in make_pair(robot, args).items():
+    for key, ctrl in controllers.items():
         t0 = time.perf_counter()
         run_one(robot, ctrl, scenario, RATE, "kinematic")
         out[key] = len(scenario.ticks) * DT / (time.perf_counter() - t0)
@@ -339,7 +349,8 @@ def main(argv: list[str] | None = None) -> int:
     robot = load_robot("panda")
     panda = bench_controllers(robot, twists, include_reference=not args.quick)
     print_table(
-        "Panda (7 arm joints + 2 fingers): per step incl. kinematics and metrics",
+        "Panda (7 arm joints + 2 fingers): per step incl. kinematics and metrics; QP rows without"
+        " a suffix solve the core problem (frame + posture + position and velocity limits)",
         panda,
         "DLS (closed form)",
     )
@@ -347,7 +358,7 @@ def main(argv: list[str] | None = None) -> int:
     tick = bench_teleop_tick(robot, twists)
     med, p99 = stats(tick)
     print(
-        f"\nTeleop tick without rendering (QP daqp + session + plant + log): median {med:.1f} us, "
+        f"\nTeleop tick without rendering (QP daqp full safety + session + plant + log): median {med:.1f} us, "
         f"p99 {p99:.1f} us, {med / base:.2f} x DLS step; at 60 Hz that is "
         f"{100 * med * 1e-6 * RATE:.2f} % of one core"
     )

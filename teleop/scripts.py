@@ -73,10 +73,22 @@ def day3(rate: float) -> list[ScriptTick]:
     return circle(rate) + stretch(rate) + press(Action.HOME) + hold((), 7.0, rate)
 
 
+def switch(rate: float) -> list[ScriptTick]:
+    """The stretch under the starting controller, home, switch (C), the stretch again."""
+    return (
+        stretch(rate)
+        + press(Action.HOME)
+        + hold((), 5.0, rate)
+        + press(Action.SWITCH_CONTROLLER)
+        + stretch(rate)
+    )
+
+
 SCRIPTS: dict[str, Callable[[float], list[ScriptTick]]] = {
     "circle": circle,
     "stretch": stretch,
     "day3": day3,
+    "switch": switch,
 }
 
 

@@ -128,6 +128,7 @@ def test_record_writes_a_video(tmp_path):
         ["--solver", "nosuch"],
         ["--duration", "-3"],
         ["--sim", "fast"],
+        ["--record", "clip.avi"],
     ],
 )
 def test_invalid_cli_values_exit_2(args):
@@ -159,3 +160,65 @@ def test_missing_model_is_a_one_line_error(tmp_path):
     r = run_cli("--script", "circle", env={**os.environ, "MENAGERIE_ROOT": str(tmp_path)})
     assert r.returncode == 1 and "MENAGERIE_ROOT" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_an_exception_in_the_loop_still_writes_log_and_figure(tmp_path):
+    r = run_cli(
+        "--script",
+        "circle",
+        "--inject-fault",
+        "90",
+        "--log",
+        str(tmp_path / "s"),
+        "--plot",
+        str(tmp_path / "c.png"),
+    )
+    assert r.returncode == 1
+    assert "injected fault" in r.stderr and "Traceback" not in r.stderr
+    assert (tmp_path / "c.png").exists()
+    assert len(load_log(tmp_path / "s.npz")) == 90
+    assert "Max condition number reached" in r.stdout
+
+
+def test_stalled_input_in_a_replayed_log_times_out(tmp_path):
+    """A replay gap (fresh = 0 in the log) is a stalled input: the arm stops."""
+    import json
+
+    from controller import Status
+
+    assert (
+        main(
+            [
+                "--script",
+                "circle",
+                "--duration",
+                "3",
+                "--log",
+                str(tmp_path / "a"),
+                "--plot",
+                str(tmp_path / "a.png"),
+            ]
+        )
+        == 0
+    )
+    with np.load(tmp_path / "a.npz", allow_pickle=False) as npz:
+        data = {k: npz[k] for k in npz.files}
+    data["fresh"][100:160] = 0.0
+    np.savez(tmp_path / "gap.npz", **data)
+    assert json.loads(str(data["meta"]))["robot"] == "panda"
+    assert (
+        main(
+            [
+                "--script",
+                str(tmp_path / "gap.npz"),
+                "--log",
+                str(tmp_path / "b"),
+                "--plot",
+                str(tmp_path / "b.png"),
+            ]
+        )
+        == 0
+    )
+    status = load_log(tmp_path / "b.npz").arrays["status"]
+    assert Status.COMMAND_TIMEOUT.value in status[107:160]
+    assert Status.COMMAND_TIMEOUT.value not in status[:100]

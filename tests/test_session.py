@@ -84,3 +84,18 @@ def test_pause_and_speed_scale(session):
         session.tick({"w"})
     np.testing.assert_allclose(session.controller.q, q, atol=1e-12)
     assert len(session.log) == 12
+
+
+def test_homing_from_fast_motion_respects_acceleration_limits(panda):
+    ctrl = QPController(panda)
+    prev = np.zeros(7)
+    for k in range(400):
+        if k < 90:
+            r = ctrl.step(np.array([0.0, 0.6, -0.3, 0, 0, 2.0]), DT)  # fast, at 4x speed
+        else:
+            r = ctrl.move_toward(panda.q_home, DT)  # home pressed mid-motion
+        qdot = r.qdot[panda.dof_idx]
+        assert np.all(np.abs(qdot - prev) <= panda.a_max * DT * (1 + 1e-9)), k
+        prev = qdot
+    np.testing.assert_allclose(r.q[panda.qpos_idx], panda.q_home[panda.qpos_idx], atol=1e-9)
+    assert r.status is Status.TRACKING

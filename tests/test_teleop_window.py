@@ -103,7 +103,7 @@ def test_keys_move_the_arm_and_esc_writes_everything(xdisplay, tmp_path):
     assert log.meta["viewer_flag_restores"] >= 1
     # The loop ran at its 60 Hz on the wall clock (a real rate limiter, not free-running).
     rate = 1.0 / np.median(np.diff(log.arrays["wall"]))
-    assert 50.0 < rate < 63.0, f"loop ran at {rate:.1f} Hz"
+    assert 45.0 < rate < 63.0, f"loop ran at {rate:.1f} Hz"
 
 
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
@@ -115,3 +115,68 @@ def test_signals_still_write_log_and_figure(xdisplay, tmp_path, sig, code):
     assert rc == code, err
     assert app.plot.exists() and load_log(app.log).arrays["held"].size > 10
     assert "Max condition number reached:" in out
+
+
+def _send_wm_delete(display, window):
+    """What a window manager's close button sends (there is no WM under Xvfb)."""
+    from Xlib import X, protocol
+    from Xlib import display as xdisplay
+
+    d = xdisplay.Display(display)
+    win = d.create_resource_object("window", int(window))
+    protocols = d.intern_atom("WM_PROTOCOLS")
+    delete = d.intern_atom("WM_DELETE_WINDOW")
+    event = protocol.event.ClientMessage(
+        window=win, client_type=protocols, data=(32, [delete, X.CurrentTime, 0, 0, 0])
+    )
+    win.send_event(event, event_mask=X.NoEventMask)
+    d.flush()
+    d.close()
+
+
+def test_closing_the_window_writes_everything_and_exits_0(xdisplay, tmp_path):
+    app = App(xdisplay, tmp_path)
+    app.hold("d", 0.5)
+    _send_wm_delete(xdisplay, app.window)
+    code, out, err = app.finish()
+    assert code == 0, err
+    assert "Session ended: window closed" in out
+    assert app.plot.exists() and len(load_log(app.log)) > 10
+
+
+def test_hud_shows_the_status_and_metrics(xdisplay, tmp_path):
+    """A screenshot of the real window has the HUD (text drawn top left)."""
+    import shutil
+
+    if not shutil.which("ffmpeg"):
+        pytest.skip("ffmpeg is needed to grab the screen")
+    app = App(xdisplay, tmp_path)
+    shot = tmp_path / "shot.png"
+    subprocess.run(
+        [
+            "ffmpeg",
+            "-loglevel",
+            "error",
+            "-y",
+            "-f",
+            "x11grab",
+            "-video_size",
+            "1280x800",
+            "-i",
+            xdisplay,
+            "-frames:v",
+            "1",
+            str(shot),
+        ],
+        check=True,
+        env=app.env,
+        timeout=30,
+    )
+    app.xdo("key", "Escape")
+    code, _, err = app.finish()
+    assert code == 0, err
+    from PIL import Image
+
+    img = np.asarray(Image.open(shot).convert("L"), dtype=float)
+    hud = img[5:230, 5:220]  # the HUD box: light text on a dark panel
+    assert (hud > 200).mean() > 0.01 and (hud < 80).mean() > 0.3

@@ -1,0 +1,35 @@
+"""``python -m teleop.figures``: regenerate every committed figure and table in figures/.
+
+- ``ab_<scenario>.png``, ``ab_overview.png``, ``ab_summary.md`` / ``.csv``: the A/B
+  runner on every scenario (``python -m teleop.ab --scenario all --out figures``);
+- ``day3_dls_condition.png`` / ``day3_qp_condition.png``: the Day 3 lab's figure from
+  the scripted ``day3`` session, plain DLS (the lab) and the QP;
+- ``switch_condition.png``: one session, the stretch under the QP, then switched live
+  to DLS (key C) and the stretch again.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+
+from . import ab, app
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Regenerate the figures; return non-zero if any step failed."""
+    out = "figures"
+    code = ab.main(["--scenario", "all", "--out", out])
+    with tempfile.TemporaryDirectory() as tmp:
+        for args in (
+            ["--script", "day3", "--controller", "dls", "--plot", f"{out}/day3_dls_condition.png"],
+            ["--script", "day3", "--controller", "qp", "--plot", f"{out}/day3_qp_condition.png"],
+            ["--script", "switch", "--controller", "qp", "--plot", f"{out}/switch_condition.png"],
+        ):
+            print(f"\n$ python -m teleop {' '.join(args)}")
+            code |= app.main([*args, "--log", f"{tmp}/session"])
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
