@@ -200,15 +200,15 @@ class Controller(abc.ABC):
     def _speed_limits(self) -> tuple[float, float]:
         """Cartesian speed caps [m/s, rad/s]: the robot's, lowered near a collision.
 
-        Within ``NEAR_DISTANCE`` of a collision (as of the last step) the caps drop to
+        Within ``SPEED_CAP_DISTANCE`` of a collision (as of the last step) the caps drop to
         ``NEAR_COLLISION_SPEEDS``: the collision bounds are first order, and a fast
         rotation sweeping the hand toward an obstacle changes them faster than the arm
         can brake within its acceleration limits.
         """
-        from tasks.collision import NEAR_COLLISION_SPEEDS, NEAR_DISTANCE
+        from tasks.collision import NEAR_COLLISION_SPEEDS, SPEED_CAP_DISTANCE
 
         v_lin, v_ang = self.robot.v_cartesian_max
-        if self._collision_distance()[0] < NEAR_DISTANCE:
+        if self._collision_distance()[0] < SPEED_CAP_DISTANCE:
             return min(v_lin, NEAR_COLLISION_SPEEDS[0]), min(v_ang, NEAR_COLLISION_SPEEDS[1])
         return v_lin, v_ang
 

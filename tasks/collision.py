@@ -9,7 +9,7 @@ Pairs (collision meshes of these bodies):
   (1.5 cm) apart.
 
 Adjacent links (parent-child) are skipped by mink. Constraints become active within
-``DETECTION_DISTANCE`` (8 cm).
+``DETECTION_DISTANCE`` (12 cm), widened by the stopping distance at the current speed.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 
 FLOOR_MIN_DISTANCE = 0.02
 SELF_MIN_DISTANCE = 0.015
-DETECTION_DISTANCE = 0.08
+DETECTION_DISTANCE = 0.12
 BRAKING_DECELERATION = 1.0
 """Deceleration [m/s^2] the approach to a collision is planned with."""
 GAIN = 0.1
@@ -35,7 +35,9 @@ GAIN = 0.1
 smoothly (about 10 % per step), so braking stays within the acceleration limits."""
 NEAR_DISTANCE = 0.04
 NEAR_COLLISION_SPEEDS = (0.25, 0.6)
-"""Cartesian speed caps [m/s, rad/s] within NEAR_DISTANCE of a collision."""
+"""Cartesian speed caps [m/s, rad/s] within SPEED_CAP_DISTANCE of a collision."""
+SPEED_CAP_DISTANCE = 0.10
+"""Closer than this [m] the command is capped to NEAR_COLLISION_SPEEDS."""
 """Closer than this [m] the step status says "near collision"."""
 
 
@@ -64,7 +66,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """Widen the detection range by the stopping distance of the fastest geom.
 
         Speed: over the last step, the largest displacement of a geom centre plus its
-        bounding radius times the angle it turned, with a 1.5x margin.
+        bounding radius times the angle it turned, with a 2x margin.
         """
         if self._geoms is None:
             self._geoms = np.unique(np.array(self.geom_id_pairs, dtype=int).ravel())
@@ -77,7 +79,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             moved = np.sqrt(((xpos - self._xpos_prev) ** 2).sum(axis=1))
             cos_turn = 0.5 * ((xmat * self._xmat_prev).sum(axis=1) - 1.0)
             turned = np.arccos(np.clip(cos_turn, -1.0, 1.0))
-            speed = 1.5 * float((moved + self._rbound * turned).max()) / dt
+            speed = 2.0 * float((moved + self._rbound * turned).max()) / dt
         self._xpos_prev, self._xmat_prev = xpos, xmat
         stop = speed * speed / (2.0 * BRAKING_DECELERATION)
         self.collision_detection_distance = self.base_detection_distance + stop + 2.0 * speed * dt

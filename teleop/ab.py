@@ -19,7 +19,7 @@ from controller import DLSController, QPController, Robot, TeleopIKError, load_r
 
 from .ab_metrics import RunSummary, summarize
 from .ab_report import plot_overview, plot_scenario, write_tables
-from .app import _non_negative, _rate
+from .cli_args import add_controller_options, non_negative
 from .plant import Plant
 from .scenarios import SCENARIO_NAMES, Scenario, build_scenarios
 from .scripts import from_log
@@ -28,8 +28,6 @@ from .session_log import load_log
 
 def build_parser() -> argparse.ArgumentParser:
     """The A/B command line (these flag names are a stable interface)."""
-    import qpsolvers
-
     p = argparse.ArgumentParser(
         prog="python -m teleop.ab",
         description=__doc__,
@@ -43,21 +41,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     src.add_argument("--log", default=None, help="replay a teleop session log instead")
     p.add_argument("--out", default="figures", help="output folder (default figures/)")
-    p.add_argument("--robot", choices=["panda", "iiwa14"], default="panda")
-    p.add_argument("--rate", type=_rate, default=60.0)
-    p.add_argument("--sim", choices=["kinematic", "physics"], default="kinematic")
-    p.add_argument("--solver", choices=sorted(qpsolvers.available_solvers), default="daqp")
-    p.add_argument(
-        "--damping",
-        type=_non_negative,
-        default=0.05,
-        help="DLS lambda; the QP uses lambda^2 as mink damping (default 0.05)",
-    )
-    p.add_argument("--lm-damping", type=_non_negative, default=1.0, help="QP FrameTask LM damping")
-    p.add_argument("--posture-cost", type=_non_negative, default=1e-2, help="QP posture cost")
+    add_controller_options(p)
+    p.add_argument("--posture-cost", type=non_negative, default=1e-2, help="QP posture cost")
     p.add_argument(
         "--dls-nullspace",
-        type=_non_negative,
+        type=non_negative,
         default=0.0,
         metavar="K",
         help="DLS null-space posture gain k [1/s] (default 0: off)",
@@ -99,6 +87,19 @@ def labels_for(args: argparse.Namespace) -> dict[str, str]:
     }
 
 
+STEP_SCALARS = (
+    "cond",
+    "sigma_min",
+    "manipulability",
+    "pos_error",
+    "rot_error",
+    "limit_margin",
+    "vel_ratio",
+    "solve_time",
+)
+"""StepResult fields recorded per tick in an A/B trace."""
+
+
 def run_one(robot: Robot, controller, scenario: Scenario, rate: float, sim: str) -> dict:
     """Run one controller through a scenario; return its trace arrays.
 
@@ -107,20 +108,7 @@ def run_one(robot: Robot, controller, scenario: Scenario, rate: float, sim: str)
     """
     n, dt = len(scenario.ticks), 1.0 / rate
     nq, nv = robot.model.nq, robot.model.nv
-    trace = {
-        name: np.empty(n)
-        for name in (
-            "t",
-            "cond",
-            "sigma_min",
-            "manipulability",
-            "pos_error",
-            "rot_error",
-            "limit_margin",
-            "vel_ratio",
-            "solve_time",
-        )
-    }
+    trace = {name: np.empty(n) for name in ("t", *STEP_SCALARS)}
     trace.update(
         twist_cmd=np.empty((n, 6)),
         q=np.empty((n, nq)),
@@ -141,16 +129,7 @@ def run_one(robot: Robot, controller, scenario: Scenario, rate: float, sim: str)
         trace["q"][i] = r.q
         trace["qdot"][i] = r.qdot
         trace["tcp_pos"][i] = controller.configuration.data.site_xpos[robot.tcp_site_id]
-        for name in (
-            "cond",
-            "sigma_min",
-            "manipulability",
-            "pos_error",
-            "rot_error",
-            "limit_margin",
-            "vel_ratio",
-            "solve_time",
-        ):
+        for name in STEP_SCALARS:
             trace[name][i] = getattr(r, name)
         status.append(r.status.value)
         if plant is not None:

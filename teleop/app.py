@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import math
 import os
 import pathlib
 import signal
@@ -18,6 +17,7 @@ import time
 
 from controller import DLSController, QPController, Robot, TeleopIKError, load_robot
 
+from .cli_args import add_controller_options, mp4_path, positive
 from .keymap import Action, actions_from_keys, bindings_text
 from .plant import Plant
 from .plot import plot_condition, summary_lines
@@ -32,43 +32,8 @@ class SessionTerminated(Exception):
     """SIGTERM arrived: end the session and write its outputs."""
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
-
-
-def _non_negative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return value
-
-
-def _rate(text: str) -> float:
-    value = _positive(text)
-    if not 1.0 <= value <= 2000.0:
-        raise argparse.ArgumentTypeError(f"rate must be within 1..2000 Hz, got {text!r}")
-    return value
-
-
-def _mp4(text: str) -> str:
-    if not text.lower().endswith(".mp4"):
-        raise argparse.ArgumentTypeError(f"--record takes a .mp4 path, got {text!r}")
-    return text
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The command line (these flag names are a stable interface)."""
-    import qpsolvers
-
     p = argparse.ArgumentParser(
         prog="python -m teleop",
         description="Keyboard teleop of a robot arm with a limit-safe mink QP (or plain DLS).",
@@ -76,28 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--controller", choices=["qp", "dls"], default="qp", help="start controller")
-    p.add_argument(
-        "--solver",
-        choices=sorted(qpsolvers.available_solvers),
-        default="daqp",
-        help="QP backend (default daqp)",
-    )
-    p.add_argument("--robot", choices=["panda", "iiwa14"], default="panda")
-    p.add_argument(
-        "--damping",
-        type=_non_negative,
-        default=0.05,
-        help="DLS lambda; the QP uses lambda^2 as mink damping (default 0.05)",
-    )
-    p.add_argument(
-        "--lm-damping",
-        type=_non_negative,
-        default=1.0,
-        help="QP FrameTask Levenberg-Marquardt damping (default 1.0)",
-    )
-    p.add_argument("--rate", type=_rate, default=60.0, help="control rate in Hz (default 60)")
-    p.add_argument("--duration", type=_positive, default=None, help="stop after this many seconds")
-    p.add_argument("--sim", choices=["kinematic", "physics"], default="kinematic")
+    add_controller_options(p)
+    p.add_argument("--duration", type=positive, default=None, help="stop after this many seconds")
     p.add_argument("--plot", default=DEFAULT_PLOT, help=f"cond(J) figure (default {DEFAULT_PLOT})")
     p.add_argument(
         "--log",
@@ -112,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--record",
-        type=_mp4,
+        type=mp4_path,
         default=None,
         metavar="PATH.mp4",
         help="render an offscreen video of the session (HUD burned in)",

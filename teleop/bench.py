@@ -128,22 +128,8 @@ def bench_controllers(robot: Robot, twists, include_reference: bool) -> dict[str
     out: dict[str, list[np.ndarray]] = {label: [] for label in variants}
     for _ in range(ROUNDS):  # interleaved rounds: machine drift hits every variant alike
         for label, ctrl in variants.items():
-            timer = _time_reference if isinstance(ctrl, MinkSolveIK) else time_controller
-            out[label].append(timer(ctrl, twists))
+            out[label].append(time_controller(ctrl, twists))
     return {label: np.concatenate(t) for label, t in out.items()}
-
-
-def _time_reference(ref: MinkSolveIK, twists) -> np.ndarray:
-    ref.reset(ref.robot.q_home)
-    for tw in twists[:WARMUP]:
-        ref.step(tw, DT)
-    ref.reset(ref.robot.q_home)
-    times = np.empty(len(twists))
-    for i, tw in enumerate(twists):
-        t0 = time.perf_counter()
-        ref.step(tw, DT)
-        times[i] = time.perf_counter() - t0
-    return times * 1e6
 
 
 def print_table(title: str, results: dict[str, np.ndarray], base: str) -> None:

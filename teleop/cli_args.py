@@ -1,0 +1,75 @@
+"""Command-line value types and the options the teleop app and the A/B runner share."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+
+def positive(text: str) -> float:
+    """A finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+def non_negative(text: str) -> float:
+    """A finite number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return value
+
+
+def rate(text: str) -> float:
+    """A control rate in [Hz], 1 to 2000."""
+    value = positive(text)
+    if not 1.0 <= value <= 2000.0:
+        raise argparse.ArgumentTypeError(f"rate must be within 1..2000 Hz, got {text!r}")
+    return value
+
+
+def mp4_path(text: str) -> str:
+    """A path ending in .mp4."""
+    if not text.lower().endswith(".mp4"):
+        raise argparse.ArgumentTypeError(f"--record takes a .mp4 path, got {text!r}")
+    return text
+
+
+def add_controller_options(p: argparse.ArgumentParser) -> None:
+    """--solver, --robot, --damping, --lm-damping, --rate, --sim (stable flag names)."""
+    import qpsolvers
+
+    p.add_argument(
+        "--solver",
+        choices=sorted(qpsolvers.available_solvers),
+        default="daqp",
+        help="QP backend (default daqp)",
+    )
+    p.add_argument("--robot", choices=["panda", "iiwa14"], default="panda")
+    p.add_argument(
+        "--damping",
+        type=non_negative,
+        default=0.05,
+        help="DLS lambda; the QP uses lambda^2 as mink damping (default 0.05)",
+    )
+    p.add_argument(
+        "--lm-damping",
+        type=non_negative,
+        default=1.0,
+        help="QP FrameTask Levenberg-Marquardt damping (default 1.0)",
+    )
+    p.add_argument("--rate", type=rate, default=60.0, help="control rate in Hz (default 60)")
+    p.add_argument(
+        "--sim",
+        choices=["kinematic", "physics"],
+        default="kinematic",
+        help="kinematic: write qpos; physics: position actuators and mj_step",
+    )
