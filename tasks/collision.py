@@ -61,26 +61,28 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     the controller raises it only when the limits conflict, never to the full margin)."""
     _geoms: np.ndarray | None = None
     _xpos_prev: np.ndarray | None = None
+    """Last step's geom positions and radius-scaled orientations (n, 12)."""
 
     def _update_detection_distance(self, configuration: mink.Configuration, dt: float) -> None:
         """Widen the detection range by the stopping distance of the fastest geom.
 
         Speed: over the last step, the largest displacement of a geom centre plus its
-        bounding radius times the angle it turned, with a 2x margin.
+        bounding radius times the angle it turned (bounded from above), with a 2x margin.
         """
         if self._geoms is None:
             self._geoms = np.unique(np.array(self.geom_id_pairs, dtype=int).ravel())
-            self._rbound = self.model.geom_rbound[self._geoms]
+            # |R - R'|_F = 2 sqrt(2) sin(angle / 2): scaled so a row holds r * angle.
+            self._rot_scale = (self.model.geom_rbound[self._geoms] / np.sqrt(2.0))[:, None]
         data = configuration.data
-        xpos = data.geom_xpos[self._geoms]
-        xmat = data.geom_xmat[self._geoms]
+        state = np.hstack(
+            [data.geom_xpos[self._geoms], data.geom_xmat[self._geoms] * self._rot_scale]
+        )
         speed = 0.0
         if self._xpos_prev is not None:
-            moved = np.sqrt(((xpos - self._xpos_prev) ** 2).sum(axis=1))
-            cos_turn = 0.5 * ((xmat * self._xmat_prev).sum(axis=1) - 1.0)
-            turned = np.arccos(np.clip(cos_turn, -1.0, 1.0))
-            speed = 2.0 * float((moved + self._rbound * turned).max()) / dt
-        self._xpos_prev, self._xmat_prev = xpos, xmat
+            change = state - self._xpos_prev
+            # sqrt(a^2 + b^2) >= (a + b) / sqrt(2): the sqrt(2) keeps it an upper bound.
+            speed = 2.0 * np.sqrt(2.0 * float((change * change).sum(axis=1).max())) / dt
+        self._xpos_prev = state
         stop = speed * speed / (2.0 * BRAKING_DECELERATION)
         self.collision_detection_distance = self.base_detection_distance + stop + 2.0 * speed * dt
 
