@@ -154,6 +154,7 @@ class Controller(abc.ABC):
         )
         self._since_command = 0.0
         self._last_twist = np.zeros(6)
+        self._sing_scale = 1.0
         self._on_reset()
 
     def _on_reset(self) -> None:
@@ -253,13 +254,25 @@ class Controller(abc.ABC):
         jac, R_world_jac = self._step_jacobian()
         metrics = jacobian_metrics(jac)  # at the configuration the step starts from
         sing_status = None
-        if self.singularity is not None and metrics.cond > 0.5 * self.singularity.lower:
-            twist, sing_status = self._singularity_slowdown(jac, R_world_jac, metrics, twist, dt)
+        if self.singularity is not None:
+            scale = 1.0
+            if metrics.cond > 0.5 * self.singularity.lower:
+                scale, sing_status = self._singularity_scale(jac, R_world_jac, metrics, twist, dt)
+            # The scale drops at once but recovers at most RECOVERY_RATE per second, so
+            # the arm does not hunt in and out of the slowdown band.
+            recovered = self._sing_scale + self.singularity.recovery_rate * dt
+            if scale > recovered:
+                scale = recovered
+                if sing_status is None or sing_status is Status.TRACKING:
+                    sing_status = Status.LEAVING_SINGULARITY
+            self._sing_scale = scale
+            twist = twist * scale
             if sing_status in (
                 Status.HALTED_AT_SINGULARITY,
                 Status.DECELERATING_TOWARD_SINGULARITY,
             ):
-                self.target.reset_to(p_tcp, quat_tcp)  # no backlog pushing further in
+                # The backlog shrinks with the command: none pushes further in at a halt.
+                self.target.shrink_toward(p_tcp, quat_tcp, scale)
         self.target.advance_to(twist, dt, p_tcp, quat_tcp)
         try:
             out = self._solve(jac, p_tcp, quat_tcp, dt)
@@ -272,22 +285,21 @@ class Controller(abc.ABC):
         statuses = [sing_status, *self._collision_statuses(twist, p_tcp, dt)]
         return self._result(qdot, statuses, metrics, twist, clipped, t0)
 
-    def _singularity_slowdown(self, jac, R_world_jac, metrics: JacobianMetrics, twist, dt: float):
-        """Scale the command by MoveIt Servo's rule, on the cond the arm will reach if it
-        brakes now (its momentum carries it on: with acceleration limits it cannot stop
-        at once, and near a singularity joint speeds are high).
+    def _singularity_scale(self, jac, R_world_jac, metrics: JacobianMetrics, twist, dt: float):
+        """MoveIt Servo's scale and status, on the cond the arm will reach if it brakes
+        now (its momentum carries it on: with acceleration limits it cannot stop at once,
+        and near a singularity joint speeds are high).
         """
         cond = metrics.cond
         stop = self._stopping_displacement(dt)
         if np.any(stop):
             cond = max(cond, self._cond_after(stop))
         if cond <= self.singularity.lower:
-            return twist, None
+            return 1.0, None
         twist_jac = twist
         if R_world_jac is not None:  # express the command in the Jacobian's frame
             twist_jac = np.concatenate([R_world_jac.T @ twist[:3], R_world_jac.T @ twist[3:]])
-        scale, status = singularity_scale(jac, cond, twist_jac, self.singularity, self._cond_after)
-        return twist * scale, status
+        return singularity_scale(jac, cond, twist_jac, self.singularity, self._cond_after)
 
     def _stopping_displacement(self, dt: float) -> np.ndarray:
         """Arm displacement [rad] before the arm can be at rest: one step by default."""

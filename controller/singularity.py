@@ -34,6 +34,8 @@ class SingularityParams:
     leaving_multiplier: float = 2.0
     lookahead: float = 0.01
     """Size of the look-ahead step along the least-singular direction [m or rad]."""
+    recovery_rate: float = 1.0
+    """How fast the scale may rise again [1/s] (it drops at once): no hunting."""
     max_lookahead_joint_step: float = 0.05
     """Cap on the look-ahead joint step [rad] (J^+ is huge at the singularity)."""
 

@@ -81,6 +81,12 @@ class TwistTarget:
             pulled = True
         return pulled
 
+    def shrink_toward(self, p_tcp: np.ndarray, quat_tcp: np.ndarray, factor: float) -> None:
+        """Scale the backlog (target minus TCP) by ``factor`` in [0, 1]; 0 resets."""
+        self.p = p_tcp + factor * (self.p - p_tcp)
+        w_err = quat_error(self.quat, quat_tcp)
+        self.quat = quat_mul(quat_from_rotvec(factor * w_err), quat_tcp)
+
     def pull_in(self, T_world_tcp: SE3) -> bool:
         """Apply the leash toward ``T_world_tcp``; return True if the target was pulled."""
         wxyz_xyz = np.asarray(T_world_tcp.wxyz_xyz)

@@ -57,3 +57,16 @@ def test_reset_to_current_pose():
 def test_invalid_leash():
     with pytest.raises(InvalidParameterError):
         Leash(max_distance=-1.0)
+
+
+def test_shrink_toward_scales_the_backlog():
+    target = TwistTarget(Leash(max_distance=1.0, max_angle=1.0))
+    tcp = _pose([0.3, 0.0, 0.5], [0.0, 0.1, 0.0])
+    target.reset(_pose([0.34, 0.0, 0.5], [0.0, 0.3, 0.0]))
+    p, quat = np.asarray(tcp.translation()), np.asarray(tcp.rotation().wxyz)
+    target.shrink_toward(p, quat, 0.5)
+    np.testing.assert_allclose(target.p, [0.32, 0.0, 0.5], atol=1e-12)
+    angle = np.linalg.norm((target.T_world_target.rotation() @ tcp.rotation().inverse()).log())
+    assert angle == pytest.approx(0.1, abs=1e-9)
+    target.shrink_toward(p, quat, 0.0)
+    np.testing.assert_allclose(target.T_world_target.as_matrix(), tcp.as_matrix(), atol=1e-12)
