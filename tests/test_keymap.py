@@ -85,3 +85,15 @@ def test_real_pynput_key_objects(xdisplay, monkeypatch):
     assert held == {"q", "left", "esc"}
     assert actions_from_keys(pressed) == [Action.QUIT]
     np.testing.assert_allclose(twist_from_keys(held, 0.15, 0.5), [0, 0, 0.15, 0, 0.5, 0])
+
+
+def test_a_dead_listener_thread_reads_as_not_alive():
+    import threading
+
+    kb = KeyboardInput()
+    assert kb.alive  # never started: nothing to lose
+    thread = threading.Thread(target=lambda: None)
+    thread.start()
+    thread.join()  # the listener thread died
+    kb._listener = thread
+    assert not kb.alive
