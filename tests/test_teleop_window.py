@@ -48,7 +48,8 @@ class App:
                 pytest.fail(f"teleop exited early: {self.proc.stderr.read()}")
             assert time.monotonic() < deadline, "teleop did not start"
         out = self.xdo("search", "--sync", "--name", "MuJoCo")
-        self.window = out.split()[-1]
+        self.windows = out.split()  # GLFW may report more than one window id
+        self.window = self.windows[-1]
         self.xdo("windowactivate", "--sync", self.window, check=False)
         self.xdo("windowfocus", "--sync", self.window, check=False)
         time.sleep(1.5)  # let the loop run a few ticks at rest
@@ -68,7 +69,14 @@ class App:
         time.sleep(0.4)
 
     def finish(self, timeout=30):
-        out, err = self.proc.communicate(timeout=timeout)
+        try:
+            out, err = self.proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()  # never leave a window behind for the next test
+            out, err = self.proc.communicate()
+            pytest.fail(
+                f"teleop did not exit within {timeout} s; stdout: {out[-600:]!r}; stderr: {err[-2000:]}"
+            )
         return self.proc.returncode, out, err
 
 
@@ -137,7 +145,16 @@ def _send_wm_delete(display, window):
 def test_closing_the_window_writes_everything_and_exits_0(xdisplay, tmp_path):
     app = App(xdisplay, tmp_path)
     app.hold("d", 0.5)
-    _send_wm_delete(xdisplay, app.window)
+    # Under Xvfb (no window manager) the viewer now and then misses a WM_DELETE_WINDOW
+    # (seen about 1 in 8 runs: its loop keeps running). Click "close" again, as a user would.
+    for _ in range(4):
+        for window in app.windows:
+            _send_wm_delete(xdisplay, window)
+        try:
+            app.proc.wait(timeout=4)
+            break
+        except subprocess.TimeoutExpired:
+            continue
     code, out, err = app.finish()
     assert code == 0, err
     assert "Session ended: window closed" in out
