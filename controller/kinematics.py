@@ -11,7 +11,6 @@ from typing import NamedTuple
 
 import mujoco
 import numpy as np
-from mink import SE3, SO3
 from scipy.linalg import lapack
 
 
@@ -52,17 +51,3 @@ def tcp_jacobian(
         jac_full = np.empty((6, model.nv))
     mujoco.mj_jacSite(model, data, jac_full[:3], jac_full[3:], site_id)
     return jac_full[:, dof_idx]
-
-
-def site_pose(data: mujoco.MjData, site_id: int) -> SE3:
-    """Pose ``T_world_site`` of a site from up-to-date kinematics."""
-    rotation = SO3.from_matrix(data.site_xmat[site_id].reshape(3, 3))
-    return SE3.from_rotation_and_translation(rotation, data.site_xpos[site_id].copy())
-
-
-def pose_error_world(T_world_target: SE3, T_world_tcp: SE3) -> np.ndarray:
-    """World-aligned error twist ``[p_target - p_tcp; log(R_target R_tcp^T)]`` (6,)."""
-    e = np.empty(6)
-    e[:3] = T_world_target.translation() - T_world_tcp.translation()
-    e[3:] = (T_world_target.rotation() @ T_world_tcp.rotation().inverse()).log()
-    return e

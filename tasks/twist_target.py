@@ -57,10 +57,6 @@ class TwistTarget:
         wxyz_xyz = np.asarray(T_world_tcp.wxyz_xyz, dtype=float)
         self.reset_to(wxyz_xyz[4:], wxyz_xyz[:4])
 
-    def set(self, T_world_target: SE3) -> None:
-        """Set the target pose directly (e.g. to hand a target from one controller to another)."""
-        self.reset(T_world_target)
-
     def reset_to(self, p_world: np.ndarray, quat_world: np.ndarray) -> None:
         """Set the target from a position [m] and a wxyz quaternion."""
         self.p = np.array(p_world, dtype=float)
