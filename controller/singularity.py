@@ -9,9 +9,10 @@ SVD: the output direction of the smallest singular value, signed by a small
 look-ahead step along it (the direction in which cond grows), dotted with the command.
 
 Thresholds are for cond([jacp; jacr]) of this project's TCP Jacobian (mixed m and rad
-units, not MoveIt's). Calibrated on the Panda (see the README): normal use stays below
-50 (home 8, the circle 9, the free-workspace tests < 50, QP sessions' 95th percentile
-~30); the Day 3 lab's spikes are > 500. Defaults: lower 80, hard 400, multiplier 2.
+units, not MoveIt's). Calibrated on the Panda with ``python -m teleop.calibrate``:
+normal use sits low (home 8, the circle <= 9, 3 minutes of random teleop p50 14 and
+p90 64, the free-workspace tests < 50); the Day 3 lab's spikes are > 500 (plain DLS on
+the stretch: p50 1,954). Defaults: lower 80, hard 400, multiplier 2.
 """
 
 from __future__ import annotations
