@@ -95,6 +95,9 @@ def test_keys_move_the_arm_and_esc_writes_everything(xdisplay, tmp_path):
     app = App(xdisplay, tmp_path)
     app.hold("w", 1.0)
     app.hold("q", 0.7)
+    for key in ("3", "0", "grave"):  # viewer shortcuts: geom groups, labels
+        app.xdo("key", key)
+        time.sleep(0.2)
     app.xdo("key", "Escape")
     code, out, err = app.finish()
     assert code == 0, err
