@@ -149,12 +149,13 @@ def test_closing_the_window_writes_everything_and_exits_0(xdisplay, tmp_path):
     app = App(xdisplay, tmp_path)
     app.hold("d", 0.5)
     # Under Xvfb (no window manager) the viewer now and then misses a WM_DELETE_WINDOW
-    # (seen about 1 in 8 runs: its loop keeps running). Click "close" again, as a user would.
-    for _ in range(4):
-        for window in app.windows:
-            _send_wm_delete(xdisplay, window)
+    # (seen in about 1 of 8 runs, more under load: its loop keeps running). Click "close"
+    # again, as a user would.
+    for _ in range(8):
+        for window in app.xdo("search", "--name", "MuJoCo", check=False).split():
+            _send_wm_delete(xdisplay, window)  # fresh ids: the viewer may replace its window
         try:
-            app.proc.wait(timeout=4)
+            app.proc.wait(timeout=3)
             break
         except subprocess.TimeoutExpired:
             continue
