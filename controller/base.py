@@ -408,8 +408,7 @@ class Controller(abc.ABC):
         self._qdot_prev = qdot[self._arm].copy()
         self._after_step(qdot)
         q = self.configuration.q.copy()
-        q_arm = q[robot.qpos_idx]
-        margins = np.minimum(q_arm - robot.q_min, robot.q_max - q_arm)
+        margins = robot.arm_limit_margin(q)
         min_margin = min(margins.tolist())
         limited: tuple[str, ...] = ()
         if min_margin < self.limit_tolerance:

@@ -8,7 +8,6 @@ without a display raises.
 from __future__ import annotations
 
 import threading
-import time
 from typing import Any
 
 from controller.exceptions import TeleopIKError
@@ -35,7 +34,6 @@ class KeyboardInput:
         self._held: set[str] = set()
         self._pressed: list[str] = []
         self._listener: Any = None
-        self.last_event_time = time.monotonic()
 
     # pynput callbacks (listener thread): record only.
     def on_press(self, key: Any) -> None:
@@ -47,7 +45,6 @@ class KeyboardInput:
             if token not in self._held:
                 self._pressed.append(token)
             self._held.add(token)
-            self.last_event_time = time.monotonic()
 
     def on_release(self, key: Any) -> None:
         """Pynput release callback."""
@@ -56,7 +53,6 @@ class KeyboardInput:
             return
         with self._lock:
             self._held.discard(token)
-            self.last_event_time = time.monotonic()
 
     def snapshot(self) -> tuple[frozenset[str], list[str]]:
         """Held keys now, and the keys pressed since the last snapshot."""

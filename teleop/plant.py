@@ -83,8 +83,3 @@ class Plant:
             self.data.ctrl[robot.gripper_actuator_id] = lo if gripper_closed else hi
         n_sub = max(1, round(dt / self.model.opt.timestep))
         mujoco.mj_step(self.model, self.data, nstep=n_sub)
-
-    @property
-    def q_measured(self) -> np.ndarray:
-        """The plant's joint positions (nq,)."""
-        return self.data.qpos.copy()

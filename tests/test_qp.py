@@ -146,3 +146,12 @@ def test_negative_or_nan_parameters_rejected(panda, bad):
 def test_negative_dls_damping_rejected(panda):
     with pytest.raises(InvalidParameterError, match="lambda"):
         DLSController(panda, damping=-0.05)
+
+
+def test_osqp_solver_is_set_up_once_and_reused(panda):
+    """Persistent OSQP: one setup, then only values and bounds are updated."""
+    ctrl = QPController(panda, solver="osqp", collision_avoidance=False)
+    for k in range(120):
+        ctrl.step(np.array([0.1 if k < 60 else -0.1, 0, 0, 0, 0, 0.2]), DT)
+    assert ctrl.backend.setups == 1
+    assert ctrl.fallback_solves == 0
