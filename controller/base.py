@@ -5,22 +5,23 @@ from __future__ import annotations
 import abc
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
+import mujoco
 import numpy as np
 from mink import SE3
+
+from tasks.acceleration_limit import braking_speed
+from tasks.collision import NEAR_COLLISION_SPEEDS, NEAR_DISTANCE, SPEED_CAP_DISTANCE
+from tasks.rotations import mat_to_quat, quat_error
+from tasks.twist_target import Leash, TwistTarget
 
 from .configuration import CachedConfiguration
 from .exceptions import InvalidCommandError, InvalidParameterError
 from .kinematics import JacobianMetrics, jacobian_metrics, tcp_jacobian
 from .result import StepResult
 from .robot import Robot
-from .rotations import mat_to_quat, quat_error
 from .singularity import SingularityParams, singularity_scale
 from .status import Status
-
-if TYPE_CHECKING:
-    from tasks.twist_target import Leash
 
 # Higher first: the status a step reports when several apply.
 _STATUS_PRIORITY = (
@@ -97,8 +98,6 @@ class Controller(abc.ABC):
         singularity: SingularityParams | None = None,
         command_timeout: float = 0.1,
     ):
-        from tasks.twist_target import TwistTarget  # tasks imports controller: import late
-
         if not (np.isfinite(command_timeout) and command_timeout > 0):
             raise InvalidParameterError(f"command_timeout must be > 0 s, got {command_timeout}")
         self.robot = robot
@@ -206,8 +205,6 @@ class Controller(abc.ABC):
         rotation sweeping the hand toward an obstacle changes them faster than the arm
         can brake within its acceleration limits.
         """
-        from tasks.collision import NEAR_COLLISION_SPEEDS, SPEED_CAP_DISTANCE
-
         v_lin, v_ang = self.robot.v_cartesian_max
         if self._collision_distance()[0] < SPEED_CAP_DISTANCE:
             return min(v_lin, NEAR_COLLISION_SPEEDS[0]), min(v_ang, NEAR_COLLISION_SPEEDS[1])
@@ -307,8 +304,6 @@ class Controller(abc.ABC):
 
     def _cond_after(self, dq_arm: np.ndarray) -> float:
         """Cond of the TCP Jacobian after an arm displacement (a scratch copy of the state)."""
-        import mujoco
-
         if self._scratch is None:
             self._scratch = mujoco.MjData(self.robot.model)
         d = self._scratch
@@ -325,8 +320,6 @@ class Controller(abc.ABC):
         distance, minimum = self._collision_distance()
         if distance == float("inf"):
             return []
-        from tasks.collision import NEAR_DISTANCE
-
         if distance >= NEAR_DISTANCE:
             return []
         commanded = float(np.linalg.norm(twist[:3])) * dt
@@ -365,8 +358,6 @@ class Controller(abc.ABC):
         Used to return home smoothly; the target follows the TCP so tracking resumes
         without a jump. Status ``HOMING`` until the goal is reached.
         """
-        from tasks.acceleration_limit import braking_speed
-
         t0 = time.perf_counter()
         robot = self.robot
         metrics = jacobian_metrics(self._step_jacobian()[0])

@@ -3,19 +3,17 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.linalg import lapack
 
+from tasks.rotations import quat_error
+from tasks.twist_target import Leash
+
 from .base import Controller, SolveOutput
 from .exceptions import InvalidParameterError
 from .robot import Robot
-from .rotations import quat_error
 from .singularity import SingularityParams
-
-if TYPE_CHECKING:
-    from tasks.twist_target import Leash
 
 
 @dataclass(frozen=True)

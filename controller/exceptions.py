@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+from tasks.exceptions import InvalidParameterError, TeleopIKError
 
-class TeleopIKError(ValueError):
-    """Base class of every error this project raises on purpose."""
+__all__ = [
+    "InvalidCommandError",
+    "InvalidParameterError",
+    "ModelNotFoundError",
+    "SessionLogError",
+    "TeleopIKError",
+    "UnknownRobotError",
+    "UnknownSiteError",
+]
 
 
 class UnknownRobotError(TeleopIKError):
@@ -24,10 +32,6 @@ class UnknownSiteError(TeleopIKError):
     def __init__(self, site: str, robot: str, valid: list[str]):
         choices = ", ".join(valid) if valid else "(the model has no named sites)"
         super().__init__(f"robot {robot!r} has no site {site!r}; sites in the model: {choices}")
-
-
-class InvalidParameterError(TeleopIKError):
-    """A controller or task parameter is out of its valid range."""
 
 
 class InvalidCommandError(TeleopIKError):

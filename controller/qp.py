@@ -28,11 +28,16 @@ that grows only while the target is far (it vanishes in ordinary tracking, where
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import mink
 import numpy as np
 from mink import SE3
+
+from tasks.acceleration_limit import AccelerationLimit, brake
+from tasks.collision import make_collision_limits
+from tasks.limits import make_joint_limits
+from tasks.posture import make_posture_task
+from tasks.twist_target import Leash
 
 from .arm_qp import ArmQPBuilder
 from .base import Controller, SolveOutput
@@ -42,9 +47,6 @@ from .robot import Robot
 from .singularity import SingularityParams
 
 DEFAULT_SINGULARITY = SingularityParams()
-
-if TYPE_CHECKING:
-    from tasks.twist_target import Leash
 
 
 @dataclass(frozen=True)
@@ -113,11 +115,6 @@ class QPController(Controller):
             **params: :class:`QPParams` fields.
 
         """
-        from tasks.acceleration_limit import AccelerationLimit
-        from tasks.collision import make_collision_limits
-        from tasks.limits import make_joint_limits  # tasks imports controller: import late
-        from tasks.posture import make_posture_task
-
         self.params = QPParams(solver=solver, **params)
         p = self.params
         self.frame_task = mink.FrameTask(
@@ -194,8 +191,6 @@ class QPController(Controller):
 
     def _fallback_dq(self, dt: float) -> np.ndarray:
         """Brake within the acceleration limits, inside the position and velocity box."""
-        from tasks.acceleration_limit import brake
-
         dq = np.zeros(self.robot.model.nv)
         if self.acceleration_limit is not None:
             lb, ub = self.builder.hard_bounds(self.configuration, dt)

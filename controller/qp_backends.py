@@ -11,8 +11,11 @@ Every backend returns the minimiser or None; solver exceptions become None.
 
 from __future__ import annotations
 
+import daqp
 import numpy as np
+import osqp
 import qpsolvers
+from scipy import sparse
 
 from .arm_qp import ArmQP
 from .exceptions import InvalidParameterError
@@ -56,11 +59,6 @@ class DaqpBackend(QPBackend):
 
     name = "daqp"
 
-    def __init__(self) -> None:
-        import daqp
-
-        self._daqp = daqp
-
     def _solve(self, qp: ArmQP) -> np.ndarray | None:
         n = len(qp.c)
         if qp.G is None:
@@ -69,7 +67,7 @@ class DaqpBackend(QPBackend):
             A = qp.G
             upper = np.concatenate([qp.ub, qp.h])
             lower = np.concatenate([qp.lb, np.full(len(qp.h), -1e30)])
-        x, _, exitflag, _ = self._daqp.solve(qp.H, qp.c, A, upper, lower)
+        x, _, exitflag, _ = daqp.solve(qp.H, qp.c, A, upper, lower)
         return np.asarray(x) if exitflag > 0 else None
 
 
@@ -79,11 +77,6 @@ class OsqpBackend(QPBackend):
     name = "osqp"
 
     def __init__(self, **settings: object) -> None:
-        import osqp
-        from scipy import sparse
-
-        self._osqp = osqp
-        self._sparse = sparse
         self.settings = {**OSQP_SETTINGS, **settings}
         self._solver = None
         self._shape: tuple[int, int] | None = None
@@ -95,22 +88,21 @@ class OsqpBackend(QPBackend):
         self._shape = None
 
     def _setup(self, qp: ArmQP) -> None:
-        sp = self._sparse
         n = len(qp.c)
         m_rows = 0 if qp.G is None else qp.G.shape[0]
         rows, cols = np.triu_indices(n)
         order = np.lexsort((rows, cols))  # CSC order: by column, then row
         self._p_rows, self._p_cols = rows[order], cols[order]
-        P = sp.csc_matrix(
+        P = sparse.csc_matrix(
             (qp.H[self._p_rows, self._p_cols], (self._p_rows, self._p_cols)), shape=(n, n)
         )
         A_dense = np.eye(n) if qp.G is None else np.vstack([np.eye(n), np.ones((m_rows, n))])
-        A = sp.csc_matrix(A_dense)
+        A = sparse.csc_matrix(A_dense)
         self._a_rows, self._a_cols = A.nonzero()
         a_order = np.lexsort((self._a_rows, self._a_cols))
         self._a_rows, self._a_cols = self._a_rows[a_order], self._a_cols[a_order]
         lower, upper = self._bounds(qp)
-        solver = self._osqp.OSQP()
+        solver = osqp.OSQP()
         solver.setup(P, qp.c, A, lower, upper, **self.settings)
         if qp.G is not None:
             solver.update(Ax=self._a_values(qp))

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import mujoco
+import mujoco_menagerie as mm
 import numpy as np
 
 from .exceptions import ModelNotFoundError, UnknownRobotError, UnknownSiteError
@@ -123,8 +124,6 @@ def site_names(model: mujoco.MjModel) -> list[str]:
 
 
 def _load_spec(spec: RobotSpec) -> mujoco.MjSpec:
-    import mujoco_menagerie as mm
-
     try:
         return mm.get(spec.menagerie_name).spec()
     except mm.MenagerieError as exc:

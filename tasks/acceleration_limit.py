@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import mink
 import numpy as np
 
-if TYPE_CHECKING:
-    from controller.robot import Robot
+from .arm import Arm
 
 
 def braking_speed(distance: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
@@ -42,7 +39,7 @@ class AccelerationLimit(mink.Limit):
 
     """
 
-    def __init__(self, robot: Robot, braking_margin: float = 0.9):
+    def __init__(self, robot: Arm, braking_margin: float = 0.9):
         self.indices = robot.dof_idx.copy()
         self.indices.setflags(write=False)
         self.qpos_idx = robot.qpos_idx

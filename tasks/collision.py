@@ -14,16 +14,12 @@ Adjacent links (parent-child) are skipped by mink. Constraints become active wit
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import mink
 import mujoco
 import numpy as np
 
 from .acceleration_limit import braking_speed
-
-if TYPE_CHECKING:
-    from controller.robot import Robot
+from .arm import Arm
 
 FLOOR_MIN_DISTANCE = 0.02
 SELF_MIN_DISTANCE = 0.015
@@ -147,7 +143,7 @@ def _collision_geoms(model, bodies: list[str]) -> list[int]:
     return ids
 
 
-def make_collision_limits(robot: Robot) -> list[CollisionLimit]:
+def make_collision_limits(robot: Arm) -> list[CollisionLimit]:
     """Floor and self-collision limits for the Panda (empty for other robots)."""
     if robot.name != "panda":
         return []

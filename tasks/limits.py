@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import mink
 
-if TYPE_CHECKING:
-    from controller.robot import Robot
+from .arm import Arm
 
 
 def make_joint_limits(
-    robot: Robot, position_gain: float = 0.95
+    robot: Arm, position_gain: float = 0.95
 ) -> list[mink.ConfigurationLimit | mink.VelocityLimit]:
     """Position limits from the model and datasheet velocity limits on the arm joints.
 

@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import mink
 import numpy as np
 
-if TYPE_CHECKING:
-    from controller.robot import Robot
+from .arm import Arm
 
 
 class ArmPostureTask(mink.PostureTask):
@@ -48,7 +45,7 @@ class ArmPostureTask(mink.PostureTask):
         return self._weighted_jacobian, weighted_error, mu
 
 
-def make_posture_task(robot: Robot, cost: float = 1e-2, gain: float = 1.0) -> ArmPostureTask:
+def make_posture_task(robot: Arm, cost: float = 1e-2, gain: float = 1.0) -> ArmPostureTask:
     """A posture task toward ``robot.q_home`` on the arm joints only.
 
     Args:

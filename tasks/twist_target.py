@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from mink import SE3
 
-from controller.exceptions import InvalidParameterError
-from controller.rotations import quat_error, quat_from_rotvec, quat_mul
+from .exceptions import InvalidParameterError
+from .rotations import quat_error, quat_from_rotvec, quat_mul
 
 
 @dataclass(frozen=True)

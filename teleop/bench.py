@@ -207,7 +207,7 @@ def bench_chain(n_arms: int, twists, solvers=("daqp", "osqp")) -> dict[str, np.n
             e[6 * k : 6 * k + 3] = targets[k][4:] - conf.data.site_xpos[sid]
             quat = np.empty(4)
             mujoco.mju_mat2Quat(quat, conf.data.site_xmat[sid])
-            from controller.rotations import quat_error
+            from tasks.rotations import quat_error
 
             e[6 * k + 3 : 6 * k + 6] = quat_error(targets[k][:4], quat)
         _, y, _ = lapack.dposv(J @ J.T + lam2, e)
