@@ -1,4 +1,4 @@
-"""``python -m teleop``: fly an arm from the keyboard, or run a script headless.
+"""``python -m teleop``: fly an arm from a keyboard, SpaceMouse or gamepad, or run a script.
 
 Every session ends by writing its log and its cond(J) figure and printing the Day 3
 lab's summary lines, whether it ends by ESC, window close, ``--duration``, the end
@@ -15,15 +15,24 @@ import signal
 import sys
 import time
 
+import mujoco
+import mujoco.viewer
+from loop_rate_limiters import RateLimiter
+
 from controller import DLSController, QPController, Robot, TeleopIKError, load_robot
 
 from .cli_args import add_controller_options, mp4_path, positive
-from .keymap import Action, actions_from_keys, bindings_text
+from .devices import DEVICES, CommandSource, DeviceError, ScriptSource
+from .hud import TextOverlay, draw_markers, hud_lines
+from .keymap import bindings_text
+from .outputs import OutputError, check_writable
 from .plant import Plant
 from .plot import plot_condition, summary_lines
-from .scripts import SCRIPTS, ScriptTick, from_log
+from .record import record_video
+from .scripts import SCRIPTS, from_log
 from .session import Session
-from .session_log import load_log
+from .session_log import load_log, with_suffix
+from .viewer_flags import ViewerFlags
 
 DEFAULT_PLOT = "figures/day3_jacobian_condition.png"
 
@@ -41,6 +50,17 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--controller", choices=["qp", "dls"], default="qp", help="start controller")
+    p.add_argument(
+        "--device",
+        choices=sorted(DEVICES),
+        default="keyboard",
+        help="input device (default keyboard; see the README for each device's map)",
+    )
+    p.add_argument(
+        "--headless",
+        action="store_true",
+        help="run the device loop in real time without the viewer (no display needed)",
+    )
     add_controller_options(p)
     p.add_argument("--duration", type=positive, default=None, help="stop after this many seconds")
     p.add_argument("--plot", default=DEFAULT_PLOT, help=f"cond(J) figure (default {DEFAULT_PLOT})")
@@ -77,10 +97,10 @@ def make_controllers(robot: Robot, args: argparse.Namespace) -> dict:
     }
 
 
-def resolve_script(spec: str, robot: Robot, rate: float) -> list[ScriptTick]:
-    """A named script, or the ticks of a session log to replay."""
+def resolve_script(spec: str, robot: Robot, rate: float) -> ScriptSource:
+    """A named script, or a session log to replay (its device and raw axes carried through)."""
     if spec in SCRIPTS:
-        return SCRIPTS[spec](rate)
+        return ScriptSource(SCRIPTS[spec](rate))
     path = pathlib.Path(spec)
     if path.suffix or path.exists():
         log = load_log(path, robot=robot.name)
@@ -88,7 +108,10 @@ def resolve_script(spec: str, robot: Robot, rate: float) -> list[ScriptTick]:
             raise TeleopIKError(
                 f"{path} was recorded at {log.meta['rate']} Hz: pass --rate {log.meta['rate']}"
             )
-        return from_log(log)
+        raw_names = tuple(log.meta.get("raw_names", ()))
+        return ScriptSource(
+            from_log(log), device=log.meta.get("device", "script"), raw_names=raw_names
+        )
     raise TeleopIKError(
         f"unknown script {spec!r}; choose one of {', '.join(SCRIPTS)} or a log path"
     )
@@ -105,29 +128,31 @@ def check_display() -> None:
         )
 
 
-def run_scripted(
-    session: Session,
-    ticks: list[ScriptTick],
-    duration: float | None,
-    fault_after: int | None = None,
-) -> str:
+def run_scripted(session: Session, duration: float | None, fault_after: int | None = None) -> str:
     """Drive the session from a script as fast as it computes; return the end reason."""
-    n = len(ticks) if duration is None else min(len(ticks), round(duration / session.dt))
-    for i, tick in enumerate(ticks[:n]):
+    source = session.source
+    n = len(source) if duration is None else min(len(source), round(duration / session.dt))
+    for i in range(n):
         if fault_after is not None and i >= fault_after:
             raise RuntimeError(f"injected fault after {fault_after} ticks (--inject-fault)")
-        session.tick(tick.held, tick.actions, tick.twist, tick.fresh)
-    return "script end" if n == len(ticks) else "duration"
+        session.tick()
+    return "script end" if n == len(source) else "duration"
 
 
-def run_interactive(session: Session, viewer, keyboard, duration: float | None, rate: float) -> str:
-    """The keyboard loop at ``rate`` Hz in the passive viewer; return the end reason."""
-    import mujoco
-    from loop_rate_limiters import RateLimiter
+def run_headless(session: Session, duration: float | None, rate: float) -> str:
+    """A device in real time at ``rate`` Hz without a viewer; return the end reason."""
+    limiter = RateLimiter(frequency=rate, warn=False)
+    t_end = None if duration is None else time.monotonic() + duration
+    while t_end is None or time.monotonic() < t_end:
+        session.tick()
+        if session.state.quit_requested:
+            return "quit"
+        limiter.sleep()
+    return "duration"
 
-    from .hud import TextOverlay, draw_markers, hud_lines
-    from .viewer_flags import ViewerFlags
 
+def run_interactive(session: Session, viewer, duration: float | None, rate: float) -> str:
+    """The device loop at ``rate`` Hz in the passive viewer; return the end reason."""
     limiter = RateLimiter(frequency=rate, warn=False)
     flags = ViewerFlags.capture(viewer)
     session.log.meta["viewer_flags_start"] = flags.as_list()
@@ -141,14 +166,10 @@ def run_interactive(session: Session, viewer, keyboard, duration: float | None, 
             if t_end is not None and time.monotonic() >= t_end:
                 reason = "duration"
                 break
-            held, pressed = keyboard.snapshot()
-            actions = actions_from_keys(pressed)
-            if Action.QUIT in actions or "esc" in held:
-                reason = "esc"
+            r = session.tick()
+            if session.state.quit_requested:
+                reason = "esc" if session.source.name == "keyboard" else "quit"
                 break
-            # A dead listener thread delivers nothing fresh: the controller repeats the
-            # last command for its timeout (0.1 s), then stops the arm.
-            r = session.tick(held if keyboard.alive else (), actions, fresh=keyboard.alive)
             ctrl = session.controller
             jacp = ctrl.tcp_jacobian()[:3]
             solver = getattr(ctrl, "solver", "")
@@ -185,55 +206,80 @@ def run_interactive(session: Session, viewer, keyboard, duration: float | None, 
     return reason
 
 
-def write_outputs(session: Session, args: argparse.Namespace, reason: str) -> None:
-    """Log, figure and summary; each is attempted even if another fails."""
+def output_paths(args: argparse.Namespace) -> dict[str, pathlib.Path]:
+    """Every file the session will write, by what it is."""
+    log = args.log or f"sessions/session-{datetime.datetime.now():%Y%m%d-%H%M%S}"
+    paths = {"log": with_suffix(log), "figure": pathlib.Path(args.plot)}
+    if args.record:
+        paths["video"] = pathlib.Path(args.record)
+    return paths
+
+
+def write_outputs(
+    session: Session, paths: dict[str, pathlib.Path], rate: float, reason: str
+) -> bool:
+    """Log, figure, summary and video; each is attempted even if another fails.
+
+    Returns:
+        True if every output was written.
+
+    """
     session.log.meta["end_reason"] = reason
     if len(session.log) == 0:
         print("teleop: the session ended before its first tick; nothing to write", file=sys.stderr)
-        return
-    log_path = args.log or f"sessions/session-{datetime.datetime.now():%Y%m%d-%H%M%S}"
+        return True
+    ok = True
     try:
-        written = session.log.save(log_path)
-        print(f"Wrote {written}")
+        print(f"Wrote {session.log.save(paths['log'])}")
     except OSError as exc:
         print(f"teleop: error: cannot write the log: {exc}", file=sys.stderr)
+        ok = False
     arrays = session.log.arrays()
     try:
-        plot_condition(arrays["t"], arrays["cond"], arrays["controller"], args.plot)
-        print(f"Wrote {args.plot}")
+        plot_condition(arrays["t"], arrays["cond"], arrays["controller"], paths["figure"])
+        print(f"Wrote {paths['figure']}")
     except (OSError, ValueError) as exc:
         print(f"teleop: error: cannot write the figure: {exc}", file=sys.stderr)
+        ok = False
     for line in summary_lines(arrays["cond"], session.dt):
         print(line)
-    if args.record:
-        from .record import record_video
-
+    if "video" in paths:
         try:
-            print(f"Wrote {record_video(session.robot, arrays, args.rate, args.record)}")
-        except TeleopIKError as exc:
-            print(f"teleop: error: {exc}", file=sys.stderr)
+            print(f"Wrote {record_video(session.robot, arrays, rate, paths['video'])}")
+        except (TeleopIKError, OSError) as exc:
+            print(f"teleop: error: cannot write the video: {exc}", file=sys.stderr)
+            ok = False
+    return ok
 
 
 def _on_sigterm(signum, frame):
     raise SessionTerminated
 
 
+def make_source(args: argparse.Namespace, robot: Robot) -> CommandSource:
+    """The command source the flags ask for (a script, or an interactive device)."""
+    if args.script:
+        return resolve_script(args.script, robot, args.rate)
+    if not args.headless:
+        check_display()
+    return DEVICES[args.device]()
+
+
 def run(args: argparse.Namespace) -> tuple[int, object]:
     """Run a session; return (exit code, viewer or None)."""
     robot = load_robot(args.robot)
-    ticks = resolve_script(args.script, robot, args.rate) if args.script else None
-    keyboard = viewer = None
-    if ticks is None:
-        check_display()
-        from .keyboard import KeyboardInput
-
-        keyboard = KeyboardInput()
-        keyboard.start()
+    paths = output_paths(args)
+    for what, path in paths.items():
+        check_writable(path, what)
+    source = make_source(args, robot)
+    viewer = None
+    source.start()
     controllers = make_controllers(robot, args)
     session = Session(
         robot,
         controllers,
         active=args.controller,
+        source=source,
         rate=args.rate,
         plant=Plant(robot, args.sim),
         meta={
@@ -247,12 +293,13 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
     signal.signal(signal.SIGTERM, _on_sigterm)
     code, reason = 0, "error"
     try:
-        if ticks is not None:
-            reason = run_scripted(session, ticks, args.duration, args.inject_fault)
+        if args.script:
+            reason = run_scripted(session, args.duration, args.inject_fault)
+        elif args.headless:
+            print(f"Teleop ready ({source.name}, headless).", flush=True)
+            reason = run_headless(session, args.duration, args.rate)
         else:
-            import mujoco.viewer
-
-            print("Teleop ready. Keys:\n" + bindings_text(), flush=True)
+            print(f"Teleop ready ({source.name}). Keys:\n" + bindings_text(), flush=True)
             viewer = mujoco.viewer.launch_passive(
                 robot.model, session.plant.data, show_left_ui=False, show_right_ui=False
             )
@@ -260,7 +307,7 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
                 cam = viewer.cam
                 cam.lookat[:] = [0.35, 0.0, 0.45]
                 cam.distance, cam.azimuth, cam.elevation = 2.0, 145.0, -20.0
-            reason = run_interactive(session, viewer, keyboard, args.duration, args.rate)
+            reason = run_interactive(session, viewer, args.duration, args.rate)
     except KeyboardInterrupt:
         code, reason = 130, "ctrl-c"
     except SessionTerminated:
@@ -269,9 +316,9 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
         code, reason = 1, f"error: {exc}"
         print(f"teleop: error in the control loop: {type(exc).__name__}: {exc}", file=sys.stderr)
     finally:
-        if keyboard is not None:
-            keyboard.stop()
-        write_outputs(session, args, reason)
+        source.stop()
+        if not write_outputs(session, paths, args.rate, reason) and code == 0:
+            code = 1
         print(f"Session ended: {reason}", flush=True)
     return code, viewer
 
@@ -282,6 +329,12 @@ def main(argv: list[str] | None = None) -> int:
     viewer = None
     try:
         code, viewer = run(args)
+    except OutputError as exc:
+        print(f"teleop: error: {exc}", file=sys.stderr)
+        code = 2
+    except DeviceError as exc:
+        print(f"teleop: error: {exc}", file=sys.stderr)
+        code = 2
     except TeleopIKError as exc:
         print(f"teleop: error: {exc}", file=sys.stderr)
         code = 1

@@ -36,6 +36,7 @@ from controller.robot import SPECS  # noqa: E402
 
 from .ab import build_parser as ab_parser  # noqa: E402
 from .ab import make_pair, run_one  # noqa: E402
+from .devices import DeviceCommand  # noqa: E402
 from .scenarios import build_scenarios  # noqa: E402
 from .session import Session  # noqa: E402
 
@@ -269,7 +270,7 @@ def bench_teleop_tick(robot: Robot, twists) -> np.ndarray:
     times = np.empty(len(twists))
     for i, tw in enumerate(twists):
         t0 = time.perf_counter()
-        session.tick((), (), tw)
+        session.step(DeviceCommand(twist=tw, in_world=True))
         times[i] = time.perf_counter() - t0
     return times[WARMUP:] * 1e6
 

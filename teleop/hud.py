@@ -25,6 +25,8 @@ def hud_lines(state: SessionState, r: StepResult, solver: str) -> tuple[str, str
     """(labels, values) columns of the HUD."""
     ctrl = state.active.upper() + (f" ({solver})" if state.active == "qp" else "")
     status = "paused" if state.paused else r.status.value
+    if state.device_status != "ok":
+        status = f"{state.device_status}: {status}"
     if r.limited_joints:
         status += " [" + ",".join(j.replace("joint", "j") for j in r.limited_joints) + "]"
     rows = [

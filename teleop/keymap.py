@@ -75,12 +75,8 @@ def bindings_text() -> str:
 
 @dataclass(frozen=True)
 class Speeds:
-    """Teleop speeds at scale 1 and the speed-scale range."""
+    """The speed-scale range (full deflection at scale 1 is ``devices.FULL_SPEED``)."""
 
-    linear: float = 0.15
-    """[m/s]"""
-    angular: float = 0.5
-    """[rad/s]"""
     scale_step: float = 1.25
     scale_min: float = 0.1
     scale_max: float = 8.0

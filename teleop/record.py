@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pathlib
 
+import imageio.v2 as imageio
 import mujoco
 import numpy as np
 from mink import SE3, SO3
@@ -51,8 +52,6 @@ def record_video(
     progress: bool = True,
 ) -> pathlib.Path:
     """Render every ``rate/fps``-th logged tick to an MP4 at ``path``."""
-    import imageio.v2 as imageio
-
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     stride = max(1, round(rate / fps))

@@ -13,7 +13,8 @@ import numpy as np
 
 from controller import Robot
 
-from .keymap import MOTION_KEYS, Speeds, twist_from_keys
+from .devices.base import FULL_SPEED
+from .keymap import MOTION_KEYS, twist_from_keys
 from .scripts import ScriptTick, circle, stretch
 
 
@@ -43,12 +44,11 @@ def random_teleop(rate: float, seconds: float = 180.0, seed: int = 0) -> list[Sc
     """Random held keys: every 0.3-2 s, 0-2 motion keys (translation and rotation mixed)."""
     rng = np.random.default_rng(seed)
     keys = sorted(MOTION_KEYS)
-    speeds = Speeds()
     ticks: list[ScriptTick] = []
     n_total = round(seconds * rate)
     while len(ticks) < n_total:
         held = tuple(rng.choice(keys, size=rng.integers(0, 3), replace=False).tolist())
-        twist = twist_from_keys(held, speeds.linear, speeds.angular)
+        twist = twist_from_keys(held, *FULL_SPEED)
         n = round(rng.uniform(0.3, 2.0) * rate)
         ticks += [ScriptTick(held=held, twist=twist) for _ in range(n)]
     return ticks[:n_total]
@@ -56,11 +56,10 @@ def random_teleop(rate: float, seconds: float = 180.0, seed: int = 0) -> list[Sc
 
 def _keys_to_twists(ticks: list[ScriptTick]) -> list[ScriptTick]:
     """Resolve held keys to world twists (scale 1), so both controllers get identical twists."""
-    speeds = Speeds()
     return [
         t
         if t.twist is not None
-        else ScriptTick(held=t.held, twist=twist_from_keys(t.held, speeds.linear, speeds.angular))
+        else ScriptTick(held=t.held, twist=twist_from_keys(t.held, *FULL_SPEED))
         for t in ticks
     ]
 

@@ -28,6 +28,9 @@ class ScriptTick:
     actions: tuple[Action, ...] = ()
     fresh: bool = True
     """False: no fresh command this tick (a stalled input, replayed as such)."""
+    raw: np.ndarray | None = None
+    """The recorded device's raw axes (replays), logged again as they were."""
+    device_status: str = "ok"
 
 
 def hold(keys: tuple[str, ...], seconds: float, rate: float) -> list[ScriptTick]:
@@ -97,8 +100,11 @@ def from_log(log: LoadedLog) -> list[ScriptTick]:
     a = log.arrays
     ticks = []
     valid = {a.value for a in Action}
-    rows = zip(a["held"], a["twist_cmd"], a["actions"], a["fresh"], strict=True)
-    for row, (held, twist, actions, fresh) in enumerate(rows):
+    n = len(a["t"])
+    raws = a["raw"] if "raw" in a else [None] * n
+    statuses = a["device_status"] if "device_status" in a else ["ok"] * n
+    rows = zip(a["held"], a["twist_cmd"], a["actions"], a["fresh"], raws, statuses, strict=True)
+    for row, (held, twist, actions, fresh, raw, status) in enumerate(rows):
         names = [x for x in str(actions).split("+") if x]
         unknown = [x for x in names if x not in valid]
         if unknown:
@@ -110,6 +116,8 @@ def from_log(log: LoadedLog) -> list[ScriptTick]:
                 twist=np.array(twist, dtype=float),
                 actions=tuple(Action(x) for x in names),
                 fresh=bool(fresh),
+                raw=None if raw is None else np.array(raw, dtype=float),
+                device_status=str(status),
             )
         )
     return ticks

@@ -1,16 +1,22 @@
-"""One teleop session: the per-tick logic shared by the keyboard app, scripts and replays."""
+"""One teleop session: the per-tick logic shared by every device, script and replay.
+
+The session consumes a :class:`~teleop.devices.CommandSource` and nothing else: each
+tick it polls the source, applies the actions, the speed scale and the command frame,
+steps the active controller, drives the plant and logs the row.
+"""
 
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from controller import Controller, Robot, Status, StepResult
 
-from .keymap import Action, Speeds, twist_from_keys
+from .devices.base import CommandSource, DeviceCommand
+from .devices.script import ScriptSource
+from .keymap import Action, Speeds
 from .plant import Plant
 from .session_log import SessionLog
 
@@ -25,18 +31,22 @@ class SessionState:
     paused: bool = False
     homing: bool = False
     gripper_closed: bool = False
+    device_status: str = "ok"
+    """The command source's status ("ok", "device lost")."""
+    quit_requested: bool = False
     switches: list[tuple[float, str]] = field(default_factory=list)
     """(time [s], controller switched to)."""
 
 
 class Session:
-    """Per-tick teleop logic: inputs -> twist -> controller step -> plant -> log row."""
+    """Per-tick teleop logic: command source -> twist -> controller step -> plant -> log row."""
 
     def __init__(
         self,
         robot: Robot,
         controllers: dict[str, Controller],
         active: str,
+        source: CommandSource | None = None,
         rate: float = 60.0,
         plant: Plant | None = None,
         speeds: Speeds | None = None,
@@ -49,11 +59,20 @@ class Session:
         self.dt = 1.0 / rate
         self.plant = plant or Plant(robot)
         self.speeds = speeds or Speeds()
+        self.source = source or ScriptSource([])
         self.t = 0.0
         self.last: StepResult | None = None
         self._wall0 = time.monotonic()
         self.log = SessionLog(
-            dict(meta or {}, robot=robot.name, rate=rate, dt=self.dt, sim=self.plant.mode)
+            dict(
+                meta or {},
+                robot=robot.name,
+                rate=rate,
+                dt=self.dt,
+                sim=self.plant.mode,
+                device=getattr(self.source, "device", self.source.name),
+                raw_names=list(self.source.raw_names),
+            )
         )
         q_start = robot.q_home if q_start is None else np.asarray(q_start, float)
         for ctrl in controllers.values():
@@ -88,41 +107,36 @@ class Session:
             s.speed_scale = min(s.speed_scale * self.speeds.scale_step, self.speeds.scale_max)
         elif action is Action.SLOWER:
             s.speed_scale = max(s.speed_scale / self.speeds.scale_step, self.speeds.scale_min)
+        elif action is Action.QUIT:
+            s.quit_requested = True
 
-    def command_twist(self, held: Iterable[str]) -> np.ndarray:
-        """World twist for the held keys at the current speed scale and command frame."""
+    def command_twist(self, cmd: DeviceCommand) -> np.ndarray:
+        """World twist [m/s, rad/s] for a device command at the current scale and frame."""
+        if cmd.in_world:
+            return np.asarray(cmd.twist, float)
         s = self.state
-        twist = twist_from_keys(
-            held, self.speeds.linear * s.speed_scale, self.speeds.angular * s.speed_scale
-        )
+        twist = np.asarray(cmd.twist, float) * s.speed_scale
         if s.frame == "tool":
             R_world_tcp = self.controller.T_world_tcp.rotation().as_matrix()
             twist = np.r_[R_world_tcp @ twist[:3], R_world_tcp @ twist[3:]]
         return twist
 
-    def tick(
-        self,
-        held: Iterable[str] = (),
-        actions: Iterable[Action] = (),
-        twist_world: np.ndarray | None = None,
-        fresh: bool = True,
-    ) -> StepResult:
-        """Run one control tick and log it.
+    def tick(self) -> StepResult:
+        """Poll the command source once and run one control tick on its command."""
+        return self.step(self.source.poll(self.t))
 
-        Args:
-            held: Held key tokens (mapped to a twist unless ``twist_world`` is given).
-            actions: Actions fired this tick.
-            twist_world: World twist [m/s, rad/s] overriding the keys (scripts, replays).
-            fresh: False if no fresh command arrived this tick (input stalled or its
-                thread died): the controller repeats the last command, then times out.
+    def step(self, cmd: DeviceCommand) -> StepResult:
+        """Run one control tick on a device command and log it.
 
+        A command that is not ``fresh`` (input stalled, device lost) makes the controller
+        repeat the last command for its timeout, then brake.
         """
-        held = tuple(sorted(held))
-        actions = tuple(actions)
+        actions = tuple(cmd.actions)
         for action in actions:
             self._apply_action(action)
         s = self.state
-        twist = self.command_twist(held) if twist_world is None else np.asarray(twist_world, float)
+        s.device_status = cmd.status
+        twist = self.command_twist(cmd)
         if s.paused:
             twist = np.zeros(6)
         if s.homing and np.any(twist != 0.0):
@@ -138,14 +152,14 @@ class Session:
             r = ctrl.move_toward(self.robot.q_home, self.dt)
             s.homing = r.status is Status.HOMING
         else:
-            r = ctrl.step(twist if fresh else None, self.dt)
+            r = ctrl.step(twist if cmd.fresh else None, self.dt)
         self.plant.apply(r.q, self.dt, s.gripper_closed)
-        self._log(r, held, actions, twist, fresh)
+        self._log(r, cmd, twist)
         self.t += self.dt
         self.last = r
         return r
 
-    def _log(self, r: StepResult, held, actions, twist, fresh: bool) -> None:
+    def _log(self, r: StepResult, cmd: DeviceCommand, twist: np.ndarray) -> None:
         p_tcp, quat_tcp = self.controller.tcp_pose_arrays()
         target = r.target_wxyz_xyz
         s = self.state
@@ -153,10 +167,12 @@ class Session:
             {
                 "t": self.t,
                 "wall": time.monotonic() - self._wall0,
-                "held": "+".join(held),
-                "actions": "+".join(a.value for a in actions),
+                "held": "+".join(cmd.keys),
+                "actions": "+".join(a.value for a in cmd.actions),
                 "twist_cmd": twist,
-                "fresh": float(fresh),
+                "fresh": float(cmd.fresh),
+                "raw": np.asarray(cmd.raw, float),
+                "device_status": cmd.status,
                 "twist_applied": r.twist_applied,
                 "q": r.q,
                 "qdot": r.qdot,

@@ -13,7 +13,10 @@ the input had stalled); ``twist_applied`` (N,6); ``q`` (N,nq); ``qdot`` (N,nv);
 ``tcp_pos`` (N,3) [m]; ``tcp_quat`` (N,4) wxyz; ``target_pos``; ``target_quat``;
 ``cond``; ``sigma_min``; ``manipulability``; ``pos_error`` [m]; ``rot_error`` [rad];
 ``limit_margin`` [rad]; ``vel_ratio``; ``solve_time`` [s]; ``controller``;
-``status``; ``speed_scale``; ``frame`` ("world" or "tool").
+``status``; ``speed_scale``; ``frame`` ("world" or "tool"); since version 2 also
+``raw`` (N,k) the command source's own axes and buttons, named by ``meta["raw_names"]``
+(``meta["device"]`` names the device), and ``device_status`` ("ok", "device lost").
+Version 1 logs (no device fields) still load and replay.
 """
 
 from __future__ import annotations
@@ -29,10 +32,13 @@ import numpy as np
 from controller.exceptions import SessionLogError
 
 FORMAT = "safe-teleop-session"
-VERSION = 1
+VERSION = 2
+READABLE_VERSIONS = (1, 2)
 SUFFIX = ".npz"
 
 STRING_FIELDS = ("held", "actions", "controller", "status", "frame")
+DEVICE_FIELDS = ("raw", "device_status")
+"""Fields added in version 2."""
 FLOAT_FIELDS = {
     "t": (),
     "wall": (),
@@ -85,6 +91,9 @@ class SessionLog:
             out[name] = np.array([r[name] for r in self.rows], dtype=float).reshape(-1, *shape)
         for name in JOINT_FIELDS:
             out[name] = np.array([r[name] for r in self.rows], dtype=float)
+        width = len(self.meta.get("raw_names", ()))
+        out["raw"] = np.array([r["raw"] for r in self.rows], dtype=float).reshape(-1, width)
+        out["device_status"] = np.array([r["device_status"] for r in self.rows], dtype=str)
         return out
 
     def save(self, path: str | pathlib.Path) -> pathlib.Path:
@@ -132,9 +141,10 @@ def load_log(path: str | pathlib.Path, robot: str | None = None) -> LoadedLog:
         raise SessionLogError(f"{path} has no valid 'meta' record: not a session log") from None
     if meta.get("format") != FORMAT:
         raise SessionLogError(f"{path} is not a {FORMAT} log (format {meta.get('format')!r})")
-    if meta.get("version") != VERSION:
+    if meta.get("version") not in READABLE_VERSIONS:
         raise SessionLogError(
-            f"{path} is format version {meta.get('version')!r}; this program reads version {VERSION}"
+            f"{path} is format version {meta.get('version')!r}; this program reads versions "
+            f"{', '.join(map(str, READABLE_VERSIONS))}"
         )
     if robot is not None and meta.get("robot") != robot:
         raise SessionLogError(
@@ -142,6 +152,8 @@ def load_log(path: str | pathlib.Path, robot: str | None = None) -> LoadedLog:
             f"pass --robot {meta.get('robot')}"
         )
     required = (*STRING_FIELDS, *FLOAT_FIELDS, *JOINT_FIELDS)
+    if meta["version"] >= 2:
+        required = (*required, *DEVICE_FIELDS)
     missing = [f for f in required if f not in data]
     if missing:
         raise SessionLogError(f"{path} lacks fields {', '.join(missing)}")
@@ -156,4 +168,11 @@ def load_log(path: str | pathlib.Path, robot: str | None = None) -> LoadedLog:
             raise SessionLogError(f"{path}: field {name!r} has shape {arr.shape}")
         if name in FLOAT_FIELDS and not np.issubdtype(arr.dtype, np.floating):
             raise SessionLogError(f"{path}: field {name!r} is not numeric")
+    if "raw" in required:
+        width = len(meta.get("raw_names", ()))
+        raw = data["raw"]
+        if raw.ndim != 2 or raw.shape[1] != width or not np.issubdtype(raw.dtype, np.floating):
+            raise SessionLogError(
+                f"{path}: field 'raw' has shape {raw.shape}, expected ({n}, {width}) numbers"
+            )
     return LoadedLog(meta, data)

@@ -22,6 +22,7 @@ import numpy as np
 
 from controller import QPController, Robot, Status, load_robot
 
+from .devices.base import FULL_SPEED
 from .keymap import MOTION_KEYS, twist_from_keys
 
 POS_TOL = 1e-6
@@ -100,7 +101,7 @@ def command_stream(seed: int, rate: float):
         else:  # return home
             yield np.zeros(6), True
             continue
-        twist = twist_from_keys(held, 0.15 * scale, 0.5 * scale)
+        twist = twist_from_keys(held, FULL_SPEED[0] * scale, FULL_SPEED[1] * scale)
         for _ in range(n):
             yield twist, False
 

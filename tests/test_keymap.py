@@ -3,7 +3,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from teleop.keyboard import KeyboardInput, key_token
+from teleop.devices.keyboard import KeyboardInput, key_token
 from teleop.keymap import Action, actions_from_keys, twist_from_keys
 
 

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from controller import DLSController, QPController, Status
+from teleop.devices import DeviceCommand, command_from_keys
 from teleop.keymap import Action
 from teleop.session import Session
 
@@ -16,7 +17,7 @@ def session(panda):
 def test_w_moves_tcp_plus_x_at_commanded_speed(session):
     p0 = session.controller.T_world_tcp.translation()
     for _ in range(60):
-        session.tick({"w"})
+        session.step(command_from_keys({"w"}))
     moved = session.controller.T_world_tcp.translation() - p0
     assert moved[0] == pytest.approx(0.15, rel=0.03)
     assert abs(moved[1]) < 1e-3 and abs(moved[2]) < 1e-3
@@ -24,9 +25,9 @@ def test_w_moves_tcp_plus_x_at_commanded_speed(session):
 
 def test_switch_controller_keeps_configuration_and_target(session):
     for _ in range(20):
-        session.tick({"w"})
+        session.step(command_from_keys({"w"}))
     q, target = session.controller.q, session.controller.target.T_world_target
-    session.tick((), [Action.SWITCH_CONTROLLER])
+    session.step(DeviceCommand(actions=(Action.SWITCH_CONTROLLER,)))
     assert session.state.active == "dls"
     dls = session.controller
     np.testing.assert_allclose(
@@ -34,54 +35,54 @@ def test_switch_controller_keeps_configuration_and_target(session):
     )
     assert np.linalg.norm(dls.q - q) < 0.05
     assert session.state.switches == [(pytest.approx(20 * DT), "dls")]
-    session.tick((), [Action.SWITCH_CONTROLLER])
+    session.step(DeviceCommand(actions=(Action.SWITCH_CONTROLLER,)))
     assert session.state.active == "qp"
 
 
 def test_home_returns_smoothly_and_motion_cancels_it(session, panda):
     for _ in range(60):
-        session.tick({"a", "up"})
-    r = session.tick((), [Action.HOME])
+        session.step(command_from_keys({"a", "up"}))
+    r = session.step(DeviceCommand(actions=(Action.HOME,)))
     assert r.status is Status.HOMING
     steps = 0
     while session.state.homing and steps < 600:
-        r = session.tick(())
+        r = session.step(command_from_keys(()))
         assert r.vel_ratio <= 0.3 + 1e-9  # smooth: at most 30 % of v_max
         steps += 1
     np.testing.assert_allclose(r.q[panda.qpos_idx], panda.q_home[panda.qpos_idx], atol=1e-9)
-    session.tick((), [Action.HOME])
-    session.tick({"w"})
+    session.step(DeviceCommand(actions=(Action.HOME,)))
+    session.step(command_from_keys({"w"}))
     assert not session.state.homing
 
 
 def test_gripper_toggle_moves_fingers(session, panda):
-    session.tick((), [Action.GRIPPER])
+    session.step(DeviceCommand(actions=(Action.GRIPPER,)))
     for _ in range(40):
-        r = session.tick(())
+        r = session.step(command_from_keys(()))
     assert session.state.gripper_closed
     np.testing.assert_allclose(r.q[panda.gripper_qpos_idx], 0.0, atol=1e-12)
-    session.tick((), [Action.GRIPPER])
+    session.step(DeviceCommand(actions=(Action.GRIPPER,)))
     for _ in range(40):
-        r = session.tick(())
+        r = session.step(command_from_keys(()))
     np.testing.assert_allclose(r.q[panda.gripper_qpos_idx], panda.gripper_open)
 
 
 def test_tool_frame_maps_keys_through_tcp_rotation(session):
-    session.tick((), [Action.SWITCH_FRAME])
+    session.step(DeviceCommand(actions=(Action.SWITCH_FRAME,)))
     assert session.state.frame == "tool"
     R = session.controller.T_world_tcp.rotation().as_matrix()
-    np.testing.assert_allclose(session.command_twist({"w"})[:3], 0.15 * R[:, 0])
-    np.testing.assert_allclose(session.command_twist({"z"})[3:], 0.5 * R[:, 2])
+    np.testing.assert_allclose(session.command_twist(command_from_keys({"w"}))[:3], 0.15 * R[:, 0])
+    np.testing.assert_allclose(session.command_twist(command_from_keys({"z"}))[3:], 0.5 * R[:, 2])
 
 
 def test_pause_and_speed_scale(session):
-    session.tick((), [Action.FASTER])
+    session.step(DeviceCommand(actions=(Action.FASTER,)))
     assert session.state.speed_scale == pytest.approx(1.25)
-    np.testing.assert_allclose(session.command_twist({"w"})[0], 0.15 * 1.25)
-    session.tick((), [Action.PAUSE])
+    np.testing.assert_allclose(session.command_twist(command_from_keys({"w"}))[0], 0.15 * 1.25)
+    session.step(DeviceCommand(actions=(Action.PAUSE,)))
     q = session.controller.q
     for _ in range(10):
-        session.tick({"w"})
+        session.step(command_from_keys({"w"}))
     np.testing.assert_allclose(session.controller.q, q, atol=1e-12)
     assert len(session.log) == 12
 

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from controller import DLSController, QPController, SessionLogError
+from teleop.devices import DeviceCommand, command_from_keys
 from teleop.scripts import from_log
 from teleop.session import Session
 from teleop.session_log import load_log, with_suffix
@@ -14,7 +15,7 @@ from teleop.session_log import load_log, with_suffix
 def saved(panda, tmp_path):
     s = Session(panda, {"qp": QPController(panda), "dls": DLSController(panda)}, "qp")
     for k in range(30):
-        s.tick({"w"} if k < 15 else {"up"})
+        s.step(command_from_keys({"w"} if k < 15 else {"up"}))
     return s, s.log.save(tmp_path / "session")
 
 
@@ -31,7 +32,7 @@ def test_replay_reproduces_the_session_exactly(saved, panda):
     session, path = saved
     replay = Session(panda, {"qp": QPController(panda), "dls": DLSController(panda)}, "qp")
     for tick in from_log(load_log(path)):
-        replay.tick(tick.held, tick.actions, tick.twist)
+        replay.step(DeviceCommand(twist=tick.twist, actions=tick.actions, in_world=True))
     np.testing.assert_array_equal(replay.log.arrays()["q"], session.log.arrays()["q"])
 
 

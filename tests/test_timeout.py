@@ -3,6 +3,7 @@
 import numpy as np
 
 from controller import DLSController, QPController, Status
+from teleop.devices import command_from_keys
 from teleop.session import Session
 
 DT = 1 / 60
@@ -44,9 +45,9 @@ def test_a_dead_listener_stops_the_arm(panda):
     """The teleop loop passes fresh=keyboard.alive: a dead thread is a stalled input."""
     session = Session(panda, {"qp": QPController(panda)}, "qp")
     for _ in range(30):
-        session.tick({"w"})
+        session.step(command_from_keys({"w"}))
     for _ in range(30):
-        r = session.tick((), fresh=False)
+        r = session.step(command_from_keys((), fresh=False))
     assert r.status is Status.COMMAND_TIMEOUT
     assert np.abs(r.qdot).max() < 1e-9
     log = session.log.arrays()

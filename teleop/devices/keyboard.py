@@ -2,7 +2,7 @@
 
 The pynput callbacks only record intent; the control loop reads a snapshot each
 tick. ``pynput`` is imported in :meth:`KeyboardInput.start` only: importing it
-without a display raises.
+without a display raises (an optional back end probed at start, not a cycle).
 """
 
 from __future__ import annotations
@@ -10,10 +10,12 @@ from __future__ import annotations
 import threading
 from typing import Any
 
-from controller.exceptions import TeleopIKError
+from ..keymap import MOTION_KEYS, actions_from_keys, twist_from_keys
+from .base import FULL_SPEED, CommandSource, DeviceCommand
+from .errors import DeviceError
 
 
-class KeyboardUnavailableError(TeleopIKError):
+class KeyboardUnavailableError(DeviceError):
     """pynput cannot read the keyboard (no display, no permission)."""
 
 
@@ -92,3 +94,60 @@ class KeyboardInput:
         """Stop the listener."""
         if self._listener is not None:
             self._listener.stop()
+
+
+RAW_NAMES = ("x", "y", "z", "rx", "ry", "rz")
+
+
+def command_from_keys(
+    held: frozenset[str] | set[str] | tuple[str, ...],
+    pressed: list[str] | tuple[str, ...] = (),
+    fresh: bool = True,
+) -> DeviceCommand:
+    """The command for held and just-pressed key tokens (the keyboard's map).
+
+    ``raw`` holds the per-axis deflection in {-1, 0, 1}.
+    """
+    twist = twist_from_keys(held, *FULL_SPEED)
+    keys = tuple(sorted(k for k in held if k in MOTION_KEYS))
+    return DeviceCommand(
+        twist=twist,
+        fresh=fresh,
+        actions=tuple(actions_from_keys(pressed)),
+        raw=twist_from_keys(held, 1.0, 1.0),
+        keys=keys,
+        status="ok" if fresh else "device lost",
+    )
+
+
+class KeyboardSource(CommandSource):
+    """The keyboard (pynput) as a command source.
+
+    A dead listener thread delivers nothing fresh: the controller repeats the last
+    command for its timeout (0.1 s), then stops the arm; the status says "device lost".
+    Esc held counts as the quit action.
+    """
+
+    name = "keyboard"
+    raw_names = RAW_NAMES
+
+    def __init__(self, keyboard: KeyboardInput | None = None):
+        self.keyboard = keyboard or KeyboardInput()
+
+    def start(self) -> None:
+        """Start the pynput listener (KeyboardUnavailableError without a display)."""
+        self.keyboard.start()
+
+    def poll(self, now: float) -> DeviceCommand:
+        """Held keys to a twist, presses to actions."""
+        held, pressed = self.keyboard.snapshot()
+        if "esc" in held and "esc" not in pressed:
+            pressed = [*pressed, "esc"]
+        alive = self.keyboard.alive
+        if not alive:
+            return command_from_keys((), pressed, fresh=False)
+        return command_from_keys(held, pressed)
+
+    def stop(self) -> None:
+        """Stop the listener."""
+        self.keyboard.stop()
