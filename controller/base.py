@@ -22,6 +22,7 @@ from .result import StepResult
 from .robot import Robot
 from .singularity import SingularityParams, singularity_scale
 from .status import Status
+from .underactuated import remove_components, unavailable_rotation_axes
 
 # Higher first: the status a step reports when several apply.
 _STATUS_PRIORITY = (
@@ -107,6 +108,8 @@ class Controller(abc.ABC):
         """Singularity slowdown thresholds, or None (off)."""
         self.command_timeout = command_timeout
         self._jac_full = np.empty((6, robot.model.nv))
+        self._unavailable = np.zeros((0, 3))
+        """World axes of the rotations the arm cannot make at this pose (fewer than 6 joints)."""
         self._inv_v_max = 1.0 / robot.v_max
         self._arm = robot.dof_sel
         self._scratch = None
@@ -153,6 +156,7 @@ class Controller(abc.ABC):
         )
         self._since_command = 0.0
         self._last_twist = np.zeros(6)
+        self._twist_ramped = np.zeros(6)
         self._sing_scale = 1.0
         self._on_reset()
 
@@ -248,8 +252,16 @@ class Controller(abc.ABC):
         twist, clipped = clip_twist(twist, *self._speed_limits())
         if twist_world is not None:
             self._last_twist = twist
+        if self.robot.spec.a_cartesian_max is not None:
+            twist = self._ramp(twist, dt)
         jac, R_world_jac = self._step_jacobian()
         metrics = jacobian_metrics(jac)  # at the configuration the step starts from
+        if self.robot.n_arm < 6:
+            # Rotations this pose cannot make: dropped from the command and the backlog.
+            jac_world = jac if R_world_jac is None else self.tcp_jacobian()
+            self._unavailable = unavailable_rotation_axes(jac_world)
+            twist = np.concatenate([twist[:3], remove_components(twist[3:], self._unavailable)])
+            self.target.drop_rotation_about(self._unavailable, quat_tcp)
         sing_status = None
         if self.singularity is not None:
             scale = 1.0
@@ -281,6 +293,17 @@ class Controller(abc.ABC):
         self.configuration.integrate_inplace(qdot, dt)
         statuses = [sing_status, *self._collision_statuses(twist, p_tcp, dt)]
         return self._result(qdot, statuses, metrics, twist, clipped, t0)
+
+    def _ramp(self, twist: np.ndarray, dt: float) -> np.ndarray:
+        """The command, its change per step bounded by the robot's ``a_cartesian_max``."""
+        a_lin, a_ang = self.robot.spec.a_cartesian_max
+        change = twist - self._twist_ramped
+        for part, a in ((slice(0, 3), a_lin), (slice(3, 6), a_ang)):
+            norm = float(np.linalg.norm(change[part]))
+            if norm > a * dt:
+                change[part] *= a * dt / norm
+        self._twist_ramped = self._twist_ramped + change
+        return self._twist_ramped
 
     def _singularity_scale(self, jac, R_world_jac, metrics: JacobianMetrics, twist, dt: float):
         """MoveIt Servo's scale and status, on the cond the arm will reach if it brakes
@@ -349,6 +372,7 @@ class Controller(abc.ABC):
             qdot = dq / dt
             self.configuration.integrate_inplace(qdot, dt)
         self.target.reset_to(*self.tcp_pose_arrays())
+        self._twist_ramped = np.zeros(6)  # a hold brakes: the command ramps up again after
         return self._result(qdot, [status], metrics, twist, clipped, t0)
 
     def move_toward(self, q_goal: np.ndarray, dt: float, speed_fraction: float = 0.3) -> StepResult:
@@ -429,4 +453,5 @@ class Controller(abc.ABC):
             twist_applied=twist,
             command_clipped=clipped,
             limited_joints=limited,
+            unavailable_axes=self._unavailable,
         )

@@ -46,8 +46,6 @@ from .qp_backends import make_backend
 from .robot import Robot
 from .singularity import SingularityParams
 
-DEFAULT_SINGULARITY = SingularityParams()
-
 
 @dataclass(frozen=True)
 class QPParams:
@@ -61,16 +59,19 @@ class QPParams:
     """FrameTask LM damping mu (unitless): adds mu |W e|^2 to the diagonal."""
     position_cost: float = 1.0
     """FrameTask position cost [1/m]."""
-    orientation_cost: float = 1.0
-    """FrameTask orientation cost [1/rad]."""
-    posture_cost: float = 1e-2
-    """PostureTask cost [1/rad] (0 disables the task)."""
+    orientation_cost: float | None = None
+    """FrameTask orientation cost [1/rad]; None: the robot's (1, or 0.1 on 5-DoF arms)."""
+    posture_cost: float | None = None
+    """PostureTask cost [1/rad] (0 disables the task); None: the robot's (1e-2 for
+    redundant arms, 0 where there is no null space: 6 joints or fewer)."""
     position_gain: float = 0.95
     """ConfigurationLimit gain in (0, 1]."""
 
     def __post_init__(self) -> None:
         for name in ("damping", "lm_damping", "position_cost", "orientation_cost", "posture_cost"):
             value = getattr(self, name)
+            if value is None and name in ("posture_cost", "orientation_cost"):
+                continue
             if not (np.isfinite(value) and value >= 0.0):
                 raise InvalidParameterError(f"QP {name} must be a finite number >= 0, got {value}")
         if not 0.0 < self.position_gain <= 1.0:
@@ -94,7 +95,7 @@ class QPController(Controller):
         solver: str = "daqp",
         leash: Leash | None = None,
         limits: list[mink.Limit] | None = None,
-        singularity: SingularityParams | None = DEFAULT_SINGULARITY,
+        singularity: SingularityParams | str | None = "robot",
         command_timeout: float = 0.1,
         acceleration_limits: bool = True,
         collision_avoidance: bool = True,
@@ -108,13 +109,20 @@ class QPController(Controller):
             leash: Target leash (default :class:`~tasks.twist_target.Leash`).
             limits: Replace the default limits (joint position and velocity, plus
                 acceleration and collision avoidance as enabled below).
-            singularity: Slowdown thresholds (on by default), None to turn it off.
+            singularity: Slowdown thresholds; "robot" (default): the registry entry's
+                calibrated ones; None turns the slowdown off.
             command_timeout: Stop after this long without a fresh command [s].
             acceleration_limits: Add the datasheet joint acceleration limits.
             collision_avoidance: Add floor and self-collision limits (Panda).
             **params: :class:`QPParams` fields.
 
         """
+        if params.get("posture_cost") is None:
+            params["posture_cost"] = robot.spec.posture_cost
+        if params.get("orientation_cost") is None:
+            params["orientation_cost"] = robot.spec.orientation_cost
+        if singularity == "robot":
+            singularity = robot.spec.singularity
         self.params = QPParams(solver=solver, **params)
         p = self.params
         self.frame_task = mink.FrameTask(
@@ -128,7 +136,13 @@ class QPController(Controller):
         if p.posture_cost > 0.0:
             self.tasks.append(make_posture_task(robot, p.posture_cost))
         self.acceleration_limit = AccelerationLimit(robot) if acceleration_limits else None
-        self.collision_limits = make_collision_limits(robot) if collision_avoidance else []
+        self.collision_limits = (
+            make_collision_limits(
+                robot, robot.spec.collision_groups, robot.spec.collision_meshes_only
+            )
+            if collision_avoidance
+            else []
+        )
         if limits is None:
             limits = make_joint_limits(robot, p.position_gain) + self.collision_limits
             if self.acceleration_limit is not None:

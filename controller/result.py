@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from mink import SE3
@@ -44,6 +44,9 @@ class StepResult:
     """True if the command exceeded the Cartesian speed limits and was scaled down."""
     limited_joints: tuple[str, ...] = ()
     """Arm joints at (within ``limit_tolerance`` of) a position limit."""
+    unavailable_axes: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    """World axes (k, 3) of commanded rotations the arm cannot make at this pose
+    (arms with fewer than 6 joints; empty otherwise)."""
 
     @property
     def target(self) -> SE3:

@@ -1,12 +1,10 @@
-"""Collision avoidance for the Panda: hand and fingers vs the floor, and self-collision.
+"""Collision avoidance: the floor and self-collision, from groups of bodies given as data.
 
-Pairs (collision meshes of these bodies):
-
-- floor vs link4, link5, link6, link7, hand, fingers: kept ``FLOOR_MIN_DISTANCE``
-  (2 cm) above the floor;
-- link6, link7, hand, fingers vs link0, link1, link2, link3 (the wrist folding back
-  onto the base and shoulder), and hand, fingers vs link4: kept ``SELF_MIN_DISTANCE``
-  (1.5 cm) apart.
+Each robot's registry entry lists :class:`CollisionGroup` s (e.g. on the Panda: links
+4-7, hand and fingers vs the floor, kept ``FLOOR_MIN_DISTANCE`` (2 cm) above it; wrist,
+hand and fingers vs links 0-3 and hand vs link 4, kept ``SELF_MIN_DISTANCE`` (1.5 cm)
+apart). A group's pairs are the colliding geoms of its bodies (meshes only where the
+entry says so: the Panda's fingertip pads matter for grasping, not avoidance).
 
 Adjacent links (parent-child) are skipped by mink. Constraints become active within
 ``DETECTION_DISTANCE`` (12 cm), widened by the stopping distance at the current speed.
@@ -14,12 +12,29 @@ Adjacent links (parent-child) are skipped by mink. Constraints become active wit
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import mink
 import mujoco
 import numpy as np
 
 from .acceleration_limit import braking_speed
 from .arm import Arm
+
+
+@dataclass(frozen=True)
+class CollisionGroup:
+    """Pairs between the colliding geoms of two sets of bodies (or named geoms)."""
+
+    bodies: tuple[str, ...]
+    """Bodies on one side (their colliding geoms)."""
+    against_bodies: tuple[str, ...] = ()
+    """Bodies on the other side."""
+    against_geoms: tuple[str, ...] = ()
+    """Named geoms on the other side (e.g. "floor")."""
+    min_distance: float = 0.015
+    """Distance kept between the two sides [m]."""
+
 
 FLOOR_MIN_DISTANCE = 0.02
 SELF_MIN_DISTANCE = 0.015
@@ -130,44 +145,38 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         )
 
 
-def _collision_geoms(model, bodies: list[str]) -> list[int]:
-    """Collision meshes of the bodies (the fingertip pad boxes, inside the finger
-    meshes, are left out: they matter for grasping, not for avoidance).
+def _collision_geoms(model, bodies: tuple[str, ...], meshes_only: bool) -> list[int]:
+    """Colliding geoms of the bodies (meshes only if asked: the Panda's fingertip pad
+    boxes, inside the finger meshes, matter for grasping, not for avoidance).
     """
     ids = []
     for b in bodies:
         for g in mink.get_body_geom_ids(model, model.body(b).id):
             collides = model.geom_contype[g] or model.geom_conaffinity[g]
-            if collides and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+            if collides and (not meshes_only or model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH):
                 ids.append(int(g))
     return ids
 
 
-def make_collision_limits(robot: Arm) -> list[CollisionLimit]:
-    """Floor and self-collision limits for the Panda (empty for other robots)."""
-    if robot.name != "panda":
-        return []
+def make_collision_limits(
+    robot: Arm, groups: tuple[CollisionGroup, ...], meshes_only: bool = False
+) -> list[CollisionLimit]:
+    """One :class:`CollisionLimit` per distinct minimum distance over the groups."""
     m = robot.model
-    fingers = ["left_finger", "right_finger"]
-    floor = [m.geom("floor").id]
-    near_floor = _collision_geoms(m, ["link4", "link5", "link6", "link7", "hand", *fingers])
-    wrist = _collision_geoms(m, ["link6", "link7", "hand", *fingers])
-    base = _collision_geoms(m, ["link0", "link1", "link2", "link3"])
-    hand = _collision_geoms(m, ["hand", *fingers])
-    link4 = _collision_geoms(m, ["link4"])
+    by_distance: dict[float, list] = {}
+    for group in groups:
+        side_a = _collision_geoms(m, group.bodies, meshes_only)
+        side_b = _collision_geoms(m, group.against_bodies, meshes_only) + [
+            m.geom(name).id for name in group.against_geoms
+        ]
+        by_distance.setdefault(group.min_distance, []).append((side_a, side_b))
     return [
         CollisionLimit(
             m,
-            [(near_floor, floor)],
+            pairs,
             gain=GAIN,
-            minimum_distance_from_collisions=FLOOR_MIN_DISTANCE,
+            minimum_distance_from_collisions=distance,
             collision_detection_distance=DETECTION_DISTANCE,
-        ),
-        CollisionLimit(
-            m,
-            [(wrist, base), (hand, link4)],
-            gain=GAIN,
-            minimum_distance_from_collisions=SELF_MIN_DISTANCE,
-            collision_detection_distance=DETECTION_DISTANCE,
-        ),
+        )
+        for distance, pairs in by_distance.items()
     ]

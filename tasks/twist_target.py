@@ -77,6 +77,14 @@ class TwistTarget:
             pulled = True
         return pulled
 
+    def drop_rotation_about(self, axes: np.ndarray, quat_tcp: np.ndarray) -> None:
+        """Remove the orientation backlog along orthonormal world ``axes`` (rows, (k, 3)):
+        rotations the arm cannot make are re-anchored to the TCP, never carried.
+        """
+        w_err = quat_error(self.quat, quat_tcp)
+        w_err = w_err - axes.T @ (axes @ w_err)
+        self.quat = quat_mul(quat_from_rotvec(w_err), quat_tcp)
+
     def shrink_toward(self, p_tcp: np.ndarray, quat_tcp: np.ndarray, factor: float) -> None:
         """Scale the backlog (target minus TCP) by ``factor`` in [0, 1]; 0 resets."""
         self.p = p_tcp + factor * (self.p - p_tcp)

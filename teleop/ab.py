@@ -42,7 +42,12 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--log", default=None, help="replay a teleop session log instead")
     p.add_argument("--out", default="figures", help="output folder (default figures/)")
     add_controller_options(p)
-    p.add_argument("--posture-cost", type=non_negative, default=1e-2, help="QP posture cost")
+    p.add_argument(
+        "--posture-cost",
+        type=non_negative,
+        default=None,
+        help="QP posture cost (default: the robot's, 1e-2 if redundant, else 0)",
+    )
     p.add_argument(
         "--dls-nullspace",
         type=non_negative,

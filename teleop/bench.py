@@ -32,7 +32,7 @@ from controller import DLSController, QPController, Robot, load_robot  # noqa: E
 from controller.arm_qp import ArmQPBuilder  # noqa: E402
 from controller.kinematics import jacobian_metrics  # noqa: E402
 from controller.qp_backends import make_backend  # noqa: E402
-from controller.robot import SPECS  # noqa: E402
+from controller.registry import ROBOTS  # noqa: E402
 
 from .ab import build_parser as ab_parser  # noqa: E402
 from .ab import make_pair, run_one  # noqa: E402
@@ -163,7 +163,7 @@ def dual_panda_model(n_arms: int) -> tuple[mujoco.MjModel, list[str], list[str]]
 def chain_robot(model: mujoco.MjModel, joints: list[str]) -> Robot:
     """A Robot record for a multi-arm model (only what the QP assembly needs)."""
     ids = [model.joint(j).id for j in joints]
-    panda = SPECS["panda"]
+    panda = ROBOTS["panda"]
     q_home = model.qpos0.copy()
     qpos_idx = model.jnt_qposadr[ids]
     q_home[qpos_idx] = np.tile(panda.q_home_arm, len(joints) // 7)
@@ -181,6 +181,7 @@ def chain_robot(model: mujoco.MjModel, joints: list[str]) -> Robot:
         v_max=np.tile(panda.v_max, len(joints) // 7),
         a_max=np.tile(panda.a_max, len(joints) // 7),
         v_cartesian_max=panda.v_cartesian_max,
+        spec=panda,
     )
 
 

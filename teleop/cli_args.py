@@ -5,6 +5,10 @@ from __future__ import annotations
 import argparse
 import math
 
+import qpsolvers
+
+from controller.registry import ROBOTS
+
 
 def positive(text: str) -> float:
     """A finite number > 0."""
@@ -45,15 +49,13 @@ def mp4_path(text: str) -> str:
 
 def add_controller_options(p: argparse.ArgumentParser) -> None:
     """--solver, --robot, --damping, --lm-damping, --rate, --sim (stable flag names)."""
-    import qpsolvers
-
     p.add_argument(
         "--solver",
         choices=sorted(qpsolvers.available_solvers),
         default="daqp",
         help="QP backend (default daqp)",
     )
-    p.add_argument("--robot", choices=["panda", "iiwa14"], default="panda")
+    p.add_argument("--robot", choices=sorted(ROBOTS), default="panda", help="arm (default panda)")
     p.add_argument(
         "--damping",
         type=non_negative,

@@ -8,9 +8,6 @@ import numpy as np
 from controller.exceptions import InvalidParameterError
 from controller.robot import Robot
 
-GRIPPER_SPEED = 0.1
-"""Finger speed when opening or closing [m/s]."""
-
 
 class Plant:
     """The displayed/simulated robot state.
@@ -64,9 +61,14 @@ class Plant:
         mujoco.mj_forward(self.model, self.data)
 
     def move_gripper(self, closed: bool, dt: float) -> float:
-        """Move the fingers toward open/closed at GRIPPER_SPEED; return finger qpos [m]."""
-        goal = 0.0 if closed else self.robot.gripper_open
-        step = GRIPPER_SPEED * dt
+        """Move the gripper toward open/closed at its registry speed; return its joint
+        position [m or rad] (0 movement for arms without a gripper).
+        """
+        gripper = self.robot.spec.gripper
+        if gripper is None:
+            return self.gripper_qpos
+        goal = gripper.closed if closed else gripper.open
+        step = gripper.speed * dt
         self.gripper_qpos += float(np.clip(goal - self.gripper_qpos, -step, step))
         return self.gripper_qpos
 
@@ -79,7 +81,8 @@ class Plant:
             return
         self.data.ctrl[self._arm_actuators] = q[robot.qpos_idx]
         if robot.gripper_actuator_id is not None:
-            lo, hi = self.model.actuator_ctrlrange[robot.gripper_actuator_id]
-            self.data.ctrl[robot.gripper_actuator_id] = lo if gripper_closed else hi
+            gripper = robot.spec.gripper
+            ctrl = gripper.ctrl_closed if gripper_closed else gripper.ctrl_open
+            self.data.ctrl[robot.gripper_actuator_id] = ctrl
         n_sub = max(1, round(dt / self.model.opt.timestep))
         mujoco.mj_step(self.model, self.data, nstep=n_sub)

@@ -42,8 +42,8 @@ def test_iiwa_loads_with_attachment_site():
 
 
 def test_unknown_robot_lists_choices():
-    with pytest.raises(UnknownRobotError, match="iiwa14, panda"):
-        load_robot("ur5e")
+    with pytest.raises(UnknownRobotError, match="iiwa14, panda, so_arm100, ur5e"):
+        load_robot("kr6")
 
 
 def test_day3_attachment_site_is_a_clear_error_not_a_segfault():

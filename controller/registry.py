@@ -1,0 +1,247 @@
+"""Supported arms as data: one :class:`RobotSpec` per arm, every limit with its source.
+
+Adding an arm is one entry in :data:`ROBOTS` (plus its tests): ``load_robot`` and every
+tool read only this table. Joint ranges come from the MJCF (``jnt_range``), tightened by
+``q_range_arm`` where the maker's table is tighter.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from tasks.collision import FLOOR_MIN_DISTANCE, SELF_MIN_DISTANCE, CollisionGroup
+
+from .singularity import SingularityParams
+
+
+@dataclass(frozen=True)
+class TcpSite:
+    """A TCP site added with MjSpec: ``pos`` [m] in ``body``'s frame."""
+
+    body: str
+    pos: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class GripperSpec:
+    """A gripper the IK does not move: joints set directly, or an actuator in physics."""
+
+    joints: tuple[str, ...]
+    actuator: str
+    open: float
+    """Joint position when open [m or rad]."""
+    closed: float
+    """Joint position when closed [m or rad]."""
+    ctrl_open: float
+    ctrl_closed: float
+    speed: float
+    """Joint speed while opening or closing [m/s or rad/s]."""
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """Static description of a supported arm.
+
+    Joint tuples are ordered like ``arm_joints``; angles in [rad].
+    """
+
+    menagerie_name: str
+    arm_joints: tuple[str, ...]
+    q_home_arm: tuple[float, ...]
+    v_max: tuple[float, ...]
+    """Joint velocity limits [rad/s]."""
+    a_max: tuple[float, ...]
+    """Joint acceleration limits [rad/s^2]."""
+    limits_source: str
+    """Where ``v_max``, ``a_max`` and ``v_cartesian_max`` come from."""
+    tcp_site: str
+    tcp_add: TcpSite | None = None
+    """Add ``tcp_site`` with MjSpec (models without a TCP site)."""
+    gripper: GripperSpec | None = None
+    collision_groups: tuple[CollisionGroup, ...] = ()
+    collision_meshes_only: bool = False
+    """Use only the mesh geoms of the collision bodies (the Panda's finger pads are boxes)."""
+    v_cartesian_max: tuple[float, float] = (1.7, 2.5)
+    """Cartesian TCP speed caps: linear [m/s], angular [rad/s] (the input guard)."""
+    a_cartesian_max: tuple[float, float] | None = None
+    """Rate limit on the command itself: linear [m/s^2], angular [rad/s^2]; None: off.
+    For arms whose joint acceleration limits are low (UR5e), so that a step in the
+    command asks no more of the joints than they can give and the QP never trades
+    position for orientation while catching up."""
+    singularity: SingularityParams = field(default_factory=SingularityParams)
+    """Slowdown thresholds on cond([jacp; jacr]), calibrated per arm
+    (``python -m teleop.calibrate --robot NAME``)."""
+    orientation_cost: float = 1.0
+    """QP frame-task orientation cost [1/rad] against position cost 1 [1/m]. Below 1 on
+    arms with fewer than 6 joints: translations are tracked first, and orientation
+    takes what the remaining joints can give."""
+    q_range_arm: tuple[tuple[float, float], ...] | None = None
+    """Maker's joint ranges, applied where tighter than the MJCF's."""
+    description: str = ""
+
+    @property
+    def n_arm(self) -> int:
+        """Number of arm joints."""
+        return len(self.arm_joints)
+
+    @property
+    def posture_cost(self) -> float:
+        """Posture task cost: a null-space objective only where there is a null space."""
+        return 1e-2 if self.n_arm > 6 else 0.0
+
+
+_PANDA_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
+_UR_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
+_SO_JOINTS = ("Rotation", "Pitch", "Elbow", "Wrist_Pitch", "Wrist_Roll")
+
+ROBOTS: dict[str, RobotSpec] = {
+    "panda": RobotSpec(
+        description="Franka Emika Panda, 7-DoF, with the Franka hand",
+        menagerie_name="franka_emika_panda",
+        arm_joints=_PANDA_JOINTS,
+        # Franka's standard "ready" pose.
+        q_home_arm=(0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4),
+        v_max=(2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61),
+        a_max=(15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0),
+        limits_source=(
+            "Franka Emika, 'Robot and interface specifications' (FCI docs), joint space: "
+            "qdot_max 2.175 rad/s (joints 1-4), 2.61 rad/s (5-7); qddot_max 15, 7.5, 10, "
+            "12.5, 15, 20, 20 rad/s^2; Cartesian 1.7 m/s, 2.5 rad/s"
+        ),
+        tcp_site="tcp",
+        # Fingertip centre: 0.1034 m along the hand's z axis (Franka hand datasheet).
+        tcp_add=TcpSite("hand", (0.0, 0.0, 0.1034)),
+        gripper=GripperSpec(
+            joints=("finger_joint1", "finger_joint2"),
+            actuator="actuator8",
+            open=0.04,
+            closed=0.0,
+            ctrl_open=255.0,
+            ctrl_closed=0.0,
+            speed=0.1,
+        ),
+        collision_groups=(
+            CollisionGroup(
+                ("link4", "link5", "link6", "link7", "hand", "left_finger", "right_finger"),
+                against_geoms=("floor",),
+                min_distance=FLOOR_MIN_DISTANCE,
+            ),
+            CollisionGroup(
+                ("link6", "link7", "hand", "left_finger", "right_finger"),
+                against_bodies=("link0", "link1", "link2", "link3"),
+                min_distance=SELF_MIN_DISTANCE,
+            ),
+            CollisionGroup(
+                ("hand", "left_finger", "right_finger"),
+                against_bodies=("link4",),
+                min_distance=SELF_MIN_DISTANCE,
+            ),
+        ),
+        collision_meshes_only=True,
+        v_cartesian_max=(1.7, 2.5),
+        singularity=SingularityParams(lower=80.0, hard_stop=400.0),
+    ),
+    "iiwa14": RobotSpec(
+        description="KUKA LBR iiwa 14 R820, 7-DoF",
+        menagerie_name="kuka_iiwa_14",
+        arm_joints=_PANDA_JOINTS,
+        q_home_arm=(0.0, 0.5, 0.0, -1.2, 0.0, 1.0, 0.0),
+        v_max=tuple(math.radians(v) for v in (85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0)),
+        # The iiwa data sheet gives no joint accelerations; these are conservative
+        # choices (the Panda's smallest values scaled to the iiwa's lower speeds).
+        a_max=(5.0, 5.0, 6.0, 5.0, 8.0, 8.0, 8.0),
+        limits_source=(
+            "KUKA LBR iiwa 14 R820 data sheet: 85, 85, 100, 75, 130, 135, 135 deg/s; no "
+            "joint accelerations published (conservative 5-8 rad/s^2, see the entry); "
+            "2 m/s, the LBR family's typical Cartesian cap"
+        ),
+        tcp_site="attachment_site",
+        v_cartesian_max=(2.0, 2.5),
+        singularity=SingularityParams(lower=80.0, hard_stop=400.0),
+    ),
+    "ur5e": RobotSpec(
+        description="Universal Robots UR5e, 6-DoF (tool flange TCP)",
+        menagerie_name="universal_robots_ur5e",
+        arm_joints=_UR_JOINTS,
+        # Menagerie's "home" keyframe: elbow up, wrist 2 at -pi/2 (far from all three
+        # singularities).
+        q_home_arm=(-math.pi / 2, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0),
+        v_max=(math.pi,) * 6,
+        a_max=(1.4,) * 6,
+        limits_source=(
+            "Universal Robots UR5e technical specifications: every joint +-360 deg at "
+            "180 deg/s, TCP speed 1 m/s. Joint acceleration: UR publishes no joint limit; "
+            "1.4 rad/s^2 is URScript's default joint acceleration (movej a=1.4, "
+            "PolyScope's 80 deg/s^2); the controller accepts up to 40 rad/s^2 (ur_rtde's "
+            "UR_JOINT_ACCELERATION_MAX). Angular TCP cap: the 180 deg/s joint speed"
+        ),
+        tcp_site="attachment_site",
+        collision_groups=(
+            CollisionGroup(
+                ("forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link"),
+                against_geoms=("floor",),
+                min_distance=FLOOR_MIN_DISTANCE,
+            ),
+            CollisionGroup(
+                ("wrist_2_link", "wrist_3_link"),
+                against_bodies=("shoulder_link", "upper_arm_link"),
+                min_distance=SELF_MIN_DISTANCE,
+            ),
+        ),
+        v_cartesian_max=(1.0, math.pi),
+        # 1.4 rad/s^2 at lever arms of about 0.36 m and 0.7 m: measured, a 0.5 rad/s
+        # rotation step then moves the TCP 0.1 mm (without the ramp: 75 mm).
+        a_cartesian_max=(0.5, 1.0),
+        singularity=SingularityParams(lower=80.0, hard_stop=400.0),
+    ),
+    "so_arm100": RobotSpec(
+        description="The Robot Studio SO-ARM100, 5-DoF + jaw (the LeRobot arm)",
+        menagerie_name="trs_so_arm100",
+        arm_joints=_SO_JOINTS,
+        # A working pose: TCP 0.28 m in front of the base (-y) and 0.15 m up, every joint
+        # at least 0.94 rad from its limits, cond 23. Menagerie's "home" keyframe is the
+        # folded rest pose (wrist 0.23 rad from its limit, TCP 9 cm above the floor).
+        q_home_arm=(0.0, -2.2, 2.1, 0.8, -1.5708),
+        v_max=(2 * math.pi * 42 / 60,) * 5,
+        a_max=(254 * 100 * 2 * math.pi / 4096,) * 5,
+        limits_source=(
+            "Feetech STS3215 servo (every SO-ARM100 joint): no-load speed 0.238 s/60 deg "
+            "(42 rpm, 4.40 rad/s) at 6 V, the slowest rated supply (faster at 7.4 and "
+            "12 V); acceleration: the servo's profile limit, register 41 'Acceleration' at "
+            "its maximum 254 x 100 steps/s^2 (4096 steps/rev) = 38.96 rad/s^2. Cartesian "
+            "caps: no number published; 4.40 rad/s times the 0.35 m reach gives 1.5 m/s"
+        ),
+        tcp_site="tcp",
+        # Between the jaw tips, 1 cm in from the fixed jaw's tip pad.
+        tcp_add=TcpSite("Fixed_Jaw", (0.0, -0.09, 0.0)),
+        gripper=GripperSpec(
+            joints=("Jaw",),
+            actuator="Jaw",
+            open=1.0,
+            closed=0.0,
+            ctrl_open=1.0,
+            ctrl_closed=-0.2,
+            speed=2.0,
+        ),
+        collision_groups=(
+            CollisionGroup(
+                ("Wrist_Pitch_Roll", "Fixed_Jaw", "Moving_Jaw"),
+                against_geoms=("floor",),
+                min_distance=FLOOR_MIN_DISTANCE,
+            ),
+            CollisionGroup(
+                ("Fixed_Jaw", "Moving_Jaw"),
+                against_bodies=("Base", "Rotation_Pitch"),
+                min_distance=SELF_MIN_DISTANCE,
+            ),
+        ),
+        collision_meshes_only=True,
+        # Measured (+x push, 2 s): cost 1 -> 72 % of the path, 10.7 mm lag; 0.1 -> 100 %,
+        # 0.6 mm; 0 -> 0.3 mm but the orientation drifts freely.
+        orientation_cost=0.1,
+        v_cartesian_max=(1.5, 4.4),
+        singularity=SingularityParams(lower=80.0, hard_stop=400.0),
+    ),
+}
+"""Every supported arm, by its ``--robot`` name."""
