@@ -319,7 +319,9 @@ class Controller(abc.ABC):
         twist_jac = twist
         if R_world_jac is not None:  # express the command in the Jacobian's frame
             twist_jac = np.concatenate([R_world_jac.T @ twist[:3], R_world_jac.T @ twist[3:]])
-        return singularity_scale(jac, cond, twist_jac, self.singularity, self._cond_after)
+        return singularity_scale(
+            jac, cond, twist_jac, self.singularity, self._cond_after, cond_now=metrics.cond
+        )
 
     def _stopping_displacement(self, dt: float) -> np.ndarray:
         """Arm displacement [rad] before the arm can be at rest: one step by default."""

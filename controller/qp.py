@@ -135,7 +135,11 @@ class QPController(Controller):
         self.tasks: list[mink.Task] = [self.frame_task]
         if p.posture_cost > 0.0:
             self.tasks.append(make_posture_task(robot, p.posture_cost))
-        self.acceleration_limit = AccelerationLimit(robot) if acceleration_limits else None
+        self.acceleration_limit = (
+            AccelerationLimit(robot, max_stopping_distance=robot.spec.max_stopping_distance)
+            if acceleration_limits
+            else None
+        )
         self.collision_limits = (
             make_collision_limits(
                 robot, robot.spec.collision_groups, robot.spec.collision_meshes_only

@@ -72,6 +72,9 @@ class RobotSpec:
     singularity: SingularityParams = field(default_factory=SingularityParams)
     """Slowdown thresholds on cond([jacp; jacr]), calibrated per arm
     (``python -m teleop.calibrate --robot NAME``)."""
+    max_stopping_distance: float | None = None
+    """If set [rad]: joint speeds are capped so each joint can stop within this
+    distance at its acceleration limit (arms whose acceleration limits are low)."""
     orientation_cost: float = 1.0
     """QP frame-task orientation cost [1/rad] against position cost 1 [1/m]. Below 1 on
     arms with fewer than 6 joints: translations are tracked first, and orientation
@@ -193,7 +196,15 @@ ROBOTS: dict[str, RobotSpec] = {
         # 1.4 rad/s^2 at lever arms of about 0.36 m and 0.7 m: measured, a 0.5 rad/s
         # rotation step then moves the TCP 0.1 mm (without the ramp: 75 mm).
         a_cartesian_max=(0.5, 1.0),
-        singularity=SingularityParams(lower=80.0, hard_stop=400.0),
+        # With 1.4 rad/s^2 a joint at pi rad/s needs 3.5 rad to stop: near the shoulder
+        # singularity joint speeds grow and braking carried the arm to cond 24,522
+        # (random A/B). Capped so each joint stops within 0.3 rad (0.92 rad/s).
+        max_stopping_distance=0.3,
+        # Calibrated (python -m teleop.calibrate --robot ur5e): normal use p50 17, p90 48
+        # (random teleop, slowdown off), circle 9; 80/400 let braking overshoot to cond
+        # 800+ and stall the random session; 50/250 keep it below 500 (max 1,158 for
+        # < 0.05 s) with 0 % halted.
+        singularity=SingularityParams(lower=50.0, hard_stop=250.0),
     ),
     "so_arm100": RobotSpec(
         description="The Robot Studio SO-ARM100, 5-DoF + jaw (the LeRobot arm)",
@@ -241,7 +252,11 @@ ROBOTS: dict[str, RobotSpec] = {
         # 0.6 mm; 0 -> 0.3 mm but the orientation drifts freely.
         orientation_cost=0.1,
         v_cartesian_max=(1.5, 4.4),
-        singularity=SingularityParams(lower=80.0, hard_stop=400.0),
+        # Calibrated (python -m teleop.calibrate --robot so_arm100): the circle stays at
+        # cond <= 46 (a small arm: jacp is small beside jacr, so cond sits higher than on
+        # the Panda); 80/400 let the random session spend 4 s above 500, 60/250 none
+        # (max 367).
+        singularity=SingularityParams(lower=60.0, hard_stop=250.0),
     ),
 }
 """Every supported arm, by its ``--robot`` name."""

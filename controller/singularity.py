@@ -4,9 +4,12 @@ MoveIt Servo's ``lower_singularity_threshold``, ``hard_stop_singularity_threshol
 ``leaving_singularity_threshold_multiplier``: above the lower threshold the command is
 scaled by ``1 - (cond - lower) / (upper - lower)``, reaching zero (halt) at ``upper``.
 ``upper`` is the hard threshold for motion *toward* the singularity and the hard
-threshold times the multiplier for motion leaving it. "Toward" is decided from the
-SVD: the output direction of the smallest singular value, signed by a small
-look-ahead step along it (the direction in which cond grows), dotted with the command.
+threshold times the multiplier for motion leaving it. "Toward" is decided by a small
+look-ahead step along the command itself (``J^+`` of the command's direction, capped):
+the command moves toward the singularity if cond grows along it. (MoveIt Servo signs
+the least-singular output direction instead; that fails where both signs leave the
+singularity, as at the UR5e's shoulder singularity, and halts motions that would
+leave it.)
 
 Thresholds are for cond([jacp; jacr]) of this project's TCP Jacobian (mixed m and rad
 units, not MoveIt's). Calibrated on the Panda with ``python -m teleop.calibrate``:
@@ -53,29 +56,34 @@ def singularity_scale(
     twist: np.ndarray,
     params: SingularityParams,
     cond_after: Callable[[np.ndarray], float],
+    cond_now: float | None = None,
 ) -> tuple[float, Status]:
     """Velocity scale in [0, 1] and status for a command near a singularity.
 
     Args:
         jac: The 6xN Jacobian, in the same frame as ``twist``.
-        cond: cond(jac).
+        cond: The cond the thresholds apply to (cond(jac), or larger: the cond where
+            the arm would come to rest if it braked now).
         twist: The command [v; w].
         params: Thresholds.
         cond_after: cond of the Jacobian after the arm displacement ``dq_arm`` (N,).
+        cond_now: cond(jac) at the current configuration (default ``cond``), which the
+            look-ahead along the command is compared with.
 
     """
     if cond <= params.lower:
         return 1.0, Status.TRACKING
-    U, sigma, Vt = np.linalg.svd(jac, full_matrices=False)
-    toward = U[:, -1]
-    # Look-ahead: does moving along +toward raise cond? If not, flip it.
-    dq = Vt.T @ ((U.T @ (params.lookahead * toward)) / np.maximum(sigma, 1e-9))
-    norm = float(np.linalg.norm(dq))
-    if norm > params.max_lookahead_joint_step:
-        dq *= params.max_lookahead_joint_step / norm
-    if cond_after(dq) < cond:
-        toward = -toward
-    moving_toward = float(toward @ twist) > 0.0
+    norm = float(np.linalg.norm(twist))
+    moving_toward = False
+    if norm > 0.0:
+        U, sigma, Vt = np.linalg.svd(jac, full_matrices=False)
+        step = (params.lookahead / norm) * twist
+        damped = sigma / (sigma * sigma + 1e-6)  # damped inverse: finite at the singularity
+        dq = Vt.T @ (damped * (U.T @ step))
+        dq_norm = float(np.linalg.norm(dq))
+        if dq_norm > params.max_lookahead_joint_step:
+            dq *= params.max_lookahead_joint_step / dq_norm
+        moving_toward = cond_after(dq) > (cond if cond_now is None else cond_now)
     upper = params.hard_stop if moving_toward else params.hard_stop * params.leaving_multiplier
     if cond >= upper:
         return 0.0, Status.HALTED_AT_SINGULARITY

@@ -39,7 +39,9 @@ class AccelerationLimit(mink.Limit):
 
     """
 
-    def __init__(self, robot: Arm, braking_margin: float = 0.9):
+    def __init__(
+        self, robot: Arm, braking_margin: float = 0.9, max_stopping_distance: float | None = None
+    ):
         self.indices = robot.dof_idx.copy()
         self.indices.setflags(write=False)
         self.qpos_idx = robot.qpos_idx
@@ -47,6 +49,10 @@ class AccelerationLimit(mink.Limit):
         self.v_max = robot.v_max.copy()
         self.q_min, self.q_max = robot.q_min, robot.q_max
         self.braking_margin = braking_margin
+        self.max_stopping_distance = max_stopping_distance
+        """If set [rad]: no joint moves faster than it can stop within this distance (arms
+        with low acceleration limits: near a singularity joint speeds grow, and braking
+        from them would carry the arm deep into it)."""
         self.nv = robot.model.nv
         self._dt = None
         self.qdot_prev = np.zeros(len(self.indices))
@@ -69,6 +75,11 @@ class AccelerationLimit(mink.Limit):
             self._braking_range = (
                 float(np.max(v**2 / (2 * self.a_max) + 2 * v * dt)) / self.braking_margin
             )
+            self._v_stop = (
+                None
+                if self.max_stopping_distance is None
+                else braking_speed(np.full(len(v), self.max_stopping_distance), self.a_max, dt)
+            )
         q = configuration.q[self.qpos_idx]
         gaps = self.braking_margin * (self._gap_max - np.concatenate([q, -q]))  # to upper, to lower
         dv = self.a_max * dt
@@ -79,6 +90,9 @@ class AccelerationLimit(mink.Limit):
             v_brake = braking_speed(gaps, self._a2, dt)
             v_hi = np.minimum(v_hi, v_brake[:n])
             v_lo = np.maximum(v_lo, -v_brake[n:])
+        if self._v_stop is not None:  # never empty: at worst, brake at the full rate
+            v_hi = np.maximum(np.minimum(v_hi, self._v_stop), self.qdot_prev - dv)
+            v_lo = np.minimum(np.maximum(v_lo, -self._v_stop), self.qdot_prev + dv)
         return v_lo * dt, v_hi * dt
 
     def compute_qp_inequalities(

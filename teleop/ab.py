@@ -21,7 +21,7 @@ from .ab_metrics import RunSummary, summarize
 from .ab_report import plot_overview, plot_scenario, write_tables
 from .cli_args import add_controller_options, non_negative
 from .plant import Plant
-from .scenarios import SCENARIO_NAMES, Scenario, build_scenarios
+from .scenarios import Scenario, build_scenarios, scenario_names
 from .scripts import from_log
 from .session_log import load_log
 
@@ -37,7 +37,12 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument(
         "--scenario",
         default="all",
-        help=f"NAME[,NAME...] or all; names: {', '.join(SCENARIO_NAMES)}",
+        help="NAME[,NAME...] or all; common: "
+        + ", ".join(scenario_names(""))
+        + "; per arm: "
+        + "; ".join(
+            f"{r}: {', '.join(scenario_names(r)[5:])}" for r in ("panda", "ur5e", "so_arm100")
+        ),
     )
     src.add_argument("--log", default=None, help="replay a teleop session log instead")
     p.add_argument("--out", default="figures", help="output folder (default figures/)")
@@ -180,14 +185,15 @@ def run_ab(
     return rows
 
 
-def select_scenarios(spec: str, rate: float) -> list[Scenario]:
-    """Parse NAME[,NAME...] or all."""
-    factories = build_scenarios(rate)
-    names = list(SCENARIO_NAMES) if spec == "all" else [s.strip() for s in spec.split(",") if s]
+def select_scenarios(spec: str, rate: float, robot: Robot | None = None) -> list[Scenario]:
+    """Parse NAME[,NAME...] or all (the robot's scenarios; default the Panda's)."""
+    factories = build_scenarios(rate, robot)
+    valid = scenario_names(robot.name if robot is not None else "panda")
+    names = list(valid) if spec == "all" else [s.strip() for s in spec.split(",") if s]
     unknown = [n for n in names if n not in factories]
     if unknown or not names:
         raise TeleopIKError(
-            f"unknown scenario {', '.join(unknown) or spec!r}; choose from {', '.join(SCENARIO_NAMES)} or all"
+            f"unknown scenario {', '.join(unknown) or spec!r}; choose from {', '.join(valid)} or all"
         )
     return [factories[n]() for n in names]
 
@@ -206,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
             name = pathlib.Path(args.log).stem
             scenarios = [Scenario(name, f"replay of {args.log}", from_log(log))]
         else:
-            scenarios = select_scenarios(args.scenario, args.rate)
+            scenarios = select_scenarios(args.scenario, args.rate, robot)
         out = pathlib.Path(args.out)
         rows = run_ab(robot, scenarios, args, out)
     except TeleopIKError as exc:

@@ -14,17 +14,29 @@ def test_scale_below_between_and_above_thresholds():
     jac = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 0.01])
     jac = np.hstack([jac, np.zeros((6, 1))])
     toward = np.array([0, 0, 0, 0, 0, 1.0])  # along the smallest singular direction
-    grows = lambda dq: 1e9  # noqa: E731 - moving along +u_min raises cond
+    # cond grows along +joint 6 (where J^+ of +toward goes) and falls along -joint 6.
+    grows = lambda dq: 400 + 1e4 * dq[5]  # noqa: E731
     assert singularity_scale(jac, 50, toward, p, grows) == (1.0, Status.TRACKING)
-    s, st = singularity_scale(jac, 240, toward, p, grows)
+    s, st = singularity_scale(jac, 240, toward, p, grows, cond_now=400)
     assert st is Status.DECELERATING_TOWARD_SINGULARITY and s == pytest.approx(0.5)
     assert singularity_scale(jac, 400, toward, p, grows) == (0.0, Status.HALTED_AT_SINGULARITY)
-    # The same command leaving: the relaxed threshold 800 applies.
+    # The opposite command leaves: the relaxed threshold 800 applies.
     s, st = singularity_scale(jac, 400, -toward, p, grows)
     assert st is Status.LEAVING_SINGULARITY and s == pytest.approx(1 - 320 / 720)
-    # If +u_min lowers cond, the direction flips.
-    shrinks = lambda dq: 0.0  # noqa: E731
-    assert singularity_scale(jac, 240, toward, p, shrinks)[1] is Status.LEAVING_SINGULARITY
+    # No command: nothing moves toward it.
+    assert singularity_scale(jac, 240, np.zeros(6), p, grows)[1] is Status.LEAVING_SINGULARITY
+
+
+def test_where_both_signs_leave_neither_halts():
+    """At the UR5e's shoulder singularity moving either way along u_min leaves it; signing
+    u_min (MoveIt's rule) would halt one of the two. The look-ahead along the command
+    lets both out."""
+    p = SingularityParams(lower=80, hard_stop=400)
+    jac = np.hstack([np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 0.01]), np.zeros((6, 1))])
+    symmetric = lambda dq: 450 - 1e4 * abs(dq[5])  # noqa: E731
+    for sign in (1.0, -1.0):
+        s, st = singularity_scale(jac, 450, sign * np.eye(6)[5], p, symmetric)
+        assert st is Status.LEAVING_SINGULARITY and s > 0.0
 
 
 def test_thresholds_are_validated():
