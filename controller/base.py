@@ -157,6 +157,7 @@ class Controller(abc.ABC):
         self._since_command = 0.0
         self._last_twist = np.zeros(6)
         self._twist_ramped = np.zeros(6)
+        self._last_dt: float | None = None
         self._sing_scale = 1.0
         self._on_reset()
 
@@ -211,7 +212,8 @@ class Controller(abc.ABC):
         """
         v_lin, v_ang = self.robot.v_cartesian_max
         if self._collision_distance()[0] < SPEED_CAP_DISTANCE:
-            return min(v_lin, NEAR_COLLISION_SPEEDS[0]), min(v_ang, NEAR_COLLISION_SPEEDS[1])
+            near_lin, near_ang = self.robot.spec.near_collision_speeds or NEAR_COLLISION_SPEEDS
+            return min(v_lin, near_lin), min(v_ang, near_ang)
         return v_lin, v_ang
 
     def _collision_distance(self) -> tuple[float, float]:
@@ -235,6 +237,7 @@ class Controller(abc.ABC):
                 Status.INVALID_COMMAND, 1.0 / 60.0, np.zeros(6), False, t0, move=False
             )
         dt = min(float(dt), self.max_dt)
+        self._last_dt = dt
         if twist_world is None:
             self._since_command += dt
             if self._since_command > self.command_timeout:
@@ -388,6 +391,7 @@ class Controller(abc.ABC):
         robot = self.robot
         metrics = jacobian_metrics(self._step_jacobian()[0])
         dt = min(float(dt), self.max_dt) if np.isfinite(dt) and dt > 0 else 1.0 / 60.0
+        self._last_dt = dt
         q = self.configuration.q.copy()
         remaining = q_goal[robot.qpos_idx] - q[robot.qpos_idx]
         v_cap = np.minimum(

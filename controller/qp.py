@@ -78,6 +78,16 @@ class QPParams:
             raise InvalidParameterError("QP position_gain must be in (0, 1]")
 
 
+def _profile_arrays(robot: Robot) -> tuple[np.ndarray, ...] | None:
+    profile = robot.spec.velocity_profile
+    if profile is None:
+        return None
+    return tuple(
+        np.array(x, float)
+        for x in (profile.dq_offset, profile.ddq_dec, profile.q_low, profile.q_up)
+    )
+
+
 class QPController(Controller):
     """Differential IK as a mink QP; limit-safe by construction.
 
@@ -136,13 +146,21 @@ class QPController(Controller):
         if p.posture_cost > 0.0:
             self.tasks.append(make_posture_task(robot, p.posture_cost))
         self.acceleration_limit = (
-            AccelerationLimit(robot, max_stopping_distance=robot.spec.max_stopping_distance)
+            AccelerationLimit(
+                robot,
+                max_stopping_distance=robot.spec.max_stopping_distance,
+                velocity_profile=_profile_arrays(robot),
+                j_max=None if robot.spec.j_max is None else np.array(robot.spec.j_max),
+            )
             if acceleration_limits
             else None
         )
         self.collision_limits = (
             make_collision_limits(
-                robot, robot.spec.collision_groups, robot.spec.collision_meshes_only
+                robot,
+                robot.spec.collision_groups,
+                robot.spec.collision_meshes_only,
+                robot.spec.collision_braking,
             )
             if collision_avoidance
             else []
@@ -192,7 +210,7 @@ class QPController(Controller):
     def _after_step(self, qdot: np.ndarray) -> None:
         qdot_arm = qdot[self._arm]
         if self.acceleration_limit is not None:
-            self.acceleration_limit.set_previous_velocity(qdot_arm)
+            self.acceleration_limit.set_previous_velocity(qdot_arm, self._last_dt)
 
     def _stopping_displacement(self, dt: float) -> np.ndarray:
         """Braking distance at the acceleration limits, plus one step of latency [rad]."""

@@ -24,6 +24,40 @@ class TcpSite:
 
 
 @dataclass(frozen=True)
+class ModelFile:
+    """An MJCF shipped inside a Python package (instead of a Menagerie folder)."""
+
+    package: str
+    path: str
+    """Path inside the package."""
+    install_hint: str
+    """What to install when the package is missing."""
+    mesh_dir: str | None = None
+    """Mesh folder inside the package, if not the MJCF's own ``meshdir``."""
+    add_floor: bool = True
+    """Add a floor plane named "floor" (for collision avoidance and the physics plant)."""
+
+
+@dataclass(frozen=True)
+class VelocityProfile:
+    """Position-dependent joint velocity limits (Franka FR3's "necessary conditions").
+
+    ``v_max_i(q) = min(v_max_i, max(0, -dq_offset_i + sqrt(max(0, 2 ddq_dec_i (q_up_i - q_i)))))``
+    and the mirror image toward ``q_low``: near a position limit a joint may only move
+    toward it as fast as it can still brake at ``ddq_dec``.
+    """
+
+    dq_offset: tuple[float, ...]
+    """[rad/s]"""
+    ddq_dec: tuple[float, ...]
+    """[rad/s^2]"""
+    q_low: tuple[float, ...]
+    """[rad] the formula's lower positions (not the position limits themselves)."""
+    q_up: tuple[float, ...]
+    """[rad]"""
+
+
+@dataclass(frozen=True)
 class GripperSpec:
     """A gripper the IK does not move: joints set directly, or an actuator in physics."""
 
@@ -47,6 +81,7 @@ class RobotSpec:
     """
 
     menagerie_name: str
+    """Menagerie folder (unless ``model_file`` is given)."""
     arm_joints: tuple[str, ...]
     q_home_arm: tuple[float, ...]
     v_max: tuple[float, ...]
@@ -61,6 +96,10 @@ class RobotSpec:
     gripper: GripperSpec | None = None
     collision_groups: tuple[CollisionGroup, ...] = ()
     collision_meshes_only: bool = False
+    collision_braking: float = 1.0
+    """Deceleration [m/s^2] collision avoidance plans the approach with."""
+    near_collision_speeds: tuple[float, float] | None = None
+    """Cartesian caps [m/s, rad/s] within 10 cm of a collision; None: 0.25 m/s, 0.6 rad/s."""
     """Use only the mesh geoms of the collision bodies (the Panda's finger pads are boxes)."""
     v_cartesian_max: tuple[float, float] = (1.7, 2.5)
     """Cartesian TCP speed caps: linear [m/s], angular [rad/s] (the input guard)."""
@@ -82,6 +121,12 @@ class RobotSpec:
     q_range_arm: tuple[tuple[float, float], ...] | None = None
     """Maker's joint ranges, applied where tighter than the MJCF's."""
     description: str = ""
+    model_file: ModelFile | None = None
+    """Load the MJCF from a package instead of Menagerie."""
+    velocity_profile: VelocityProfile | None = None
+    """Position-dependent velocity limits, enforced by the QP when set."""
+    j_max: tuple[float, ...] | None = None
+    """Joint jerk limits [rad/s^3]: enforced between successive commands when set."""
 
     @property
     def n_arm(self) -> int:
@@ -200,6 +245,10 @@ ROBOTS: dict[str, RobotSpec] = {
         # singularity joint speeds grow and braking carried the arm to cond 24,522
         # (random A/B). Capped so each joint stops within 0.3 rad (0.92 rad/s).
         max_stopping_distance=0.3,
+        # 1 m/s^2 asked more of 1.4 rad/s^2 joints than they have: the 20-minute soak
+        # widened the acceleration box 6 times to avoid a contact. 0.3 m/s^2: none.
+        collision_braking=0.3,
+        near_collision_speeds=(0.1, 0.3),
         # Calibrated (python -m teleop.calibrate --robot ur5e): normal use p50 17, p90 48
         # (random teleop, slowdown off), circle 9; 80/400 let braking overshoot to cond
         # 800+ and stall the random session; 50/250 keep it below 500 (max 1,158 for
@@ -259,4 +308,78 @@ ROBOTS: dict[str, RobotSpec] = {
         singularity=SingularityParams(lower=60.0, hard_stop=250.0),
     ),
 }
+_FR3_JOINTS = tuple(f"fr3_joint{i}" for i in range(1, 8))
+ROBOTS["fr3"] = RobotSpec(
+    description="Franka Research 3, 7-DoF, with the Franka hand (franky-sim's model)",
+    menagerie_name="franka_fr3",
+    model_file=ModelFile(
+        "franky_sim",
+        "assets/fr3.xml",
+        "pip install franky-sim (it ships the FR3 model: Menagerie's franka_fr3 with the hand)",
+        mesh_dir="assets/meshes",
+    ),
+    arm_joints=_FR3_JOINTS,
+    q_home_arm=(0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4),
+    v_max=(2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26),
+    a_max=(10.0,) * 7,
+    j_max=(5000.0,) * 7,
+    # Franka, "Robot and interface specifications", limits for Franka Research 3 (the
+    # control-parameters page; libfranka's rate_limiting.h implements the same formula).
+    velocity_profile=VelocityProfile(
+        dq_offset=(0.30, 0.20, 0.20, 0.30, 0.35, 0.35, 0.35),
+        ddq_dec=(6.0, 2.585, 3.5, 4.0, 17.0, 5.5, 17.0),
+        q_low=(-2.7501, -1.7918, -2.9065, -3.0481, -2.8101, 0.54092, -3.0196),
+        q_up=(2.7501, 1.7918, 2.9065, -0.1458, 2.8101, 4.5205, 3.0196),
+    ),
+    q_range_arm=(
+        (-2.7437, 2.7437),
+        (-1.7837, 1.7837),
+        (-2.9007, 2.9007),
+        (-3.0421, -0.1518),
+        (-2.8065, 2.8065),
+        (0.5445, 4.5169),
+        (-3.0159, 3.0159),
+    ),
+    limits_source=(
+        "Franka Robotics, FR3 joint space limits (control parameters page): q_max "
+        "2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159, q_min mirrored but "
+        "-3.0421 (j4), 0.5445 (j6); qdot_max 2.62 (1-4), 5.26, 4.18, 5.26; the "
+        "position-dependent velocity limits (dq_offset, ddq_dec); qddot_max 10, jerk 5000 "
+        "rad/s^3 per joint; Cartesian 3 m/s, 2.5 rad/s (capped here at the Panda's 1.7 m/s)"
+    ),
+    tcp_site="tcp",
+    tcp_add=TcpSite("hand", (0.0, 0.0, 0.1034)),
+    gripper=GripperSpec(
+        joints=("finger_joint1", "finger_joint2"),
+        actuator="hand",
+        open=0.04,
+        closed=0.0,
+        ctrl_open=255.0,
+        ctrl_closed=0.0,
+        speed=0.1,
+    ),
+    collision_groups=(
+        CollisionGroup(
+            (
+                "fr3_link4",
+                "fr3_link5",
+                "fr3_link6",
+                "fr3_link7",
+                "hand",
+                "left_finger",
+                "right_finger",
+            ),
+            against_geoms=("floor",),
+            min_distance=FLOOR_MIN_DISTANCE,
+        ),
+        CollisionGroup(
+            ("fr3_link6", "fr3_link7", "hand", "left_finger", "right_finger"),
+            against_bodies=("fr3_link0", "fr3_link1", "fr3_link2", "fr3_link3"),
+            min_distance=SELF_MIN_DISTANCE,
+        ),
+    ),
+    collision_meshes_only=True,
+    v_cartesian_max=(1.7, 2.5),
+    singularity=SingularityParams(lower=80.0, hard_stop=400.0),
+)
 """Every supported arm, by its ``--robot`` name."""

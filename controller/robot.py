@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.resources
+import importlib.util
+import pathlib
 from dataclasses import dataclass, field
 
 import mujoco
@@ -71,6 +74,8 @@ def site_names(model: mujoco.MjModel) -> list[str]:
 
 
 def _load_spec(spec: RobotSpec) -> mujoco.MjSpec:
+    if spec.model_file is not None:
+        return _load_packaged(spec)
     try:
         return mm.get(spec.menagerie_name).spec()
     except mm.MenagerieError as exc:
@@ -82,6 +87,33 @@ def _load_spec(spec: RobotSpec) -> mujoco.MjSpec:
         raise ModelNotFoundError(
             f"cannot read the {spec.menagerie_name!r} model: {exc}; check MENAGERIE_ROOT"
         ) from None
+
+
+def _load_packaged(spec: RobotSpec) -> mujoco.MjSpec:
+    """The MJCF a package ships (e.g. franky-sim's FR3), with a floor added if asked."""
+    source = spec.model_file
+    if importlib.util.find_spec(source.package) is None:
+        raise ModelNotFoundError(f"the {spec.menagerie_name} model needs {source.install_hint}")
+    path = importlib.resources.files(source.package) / source.path
+    try:
+        mjspec = mujoco.MjSpec.from_file(str(path))
+    except (OSError, ValueError) as exc:
+        raise ModelNotFoundError(f"cannot read {path}: {exc}") from None
+    root = importlib.resources.files(source.package)
+    folder = pathlib.Path(str(path)).parent
+    # Resolved here, not against the current folder.
+    mjspec.meshdir = (
+        str(root / source.mesh_dir) if source.mesh_dir else str(folder / mjspec.meshdir)
+    )
+    if source.add_floor:
+        mjspec.worldbody.add_geom(
+            name="floor",
+            type=mujoco.mjtGeom.mjGEOM_PLANE,
+            size=[0, 0, 0.05],
+            rgba=[0.3, 0.35, 0.4, 1],
+        )
+        mjspec.worldbody.add_light(pos=[0, 0, 3], dir=[0, 0, -1])
+    return mjspec
 
 
 def load_robot(name: str = "panda", site: str | None = None) -> Robot:

@@ -8,6 +8,28 @@ import numpy as np
 from .arm import Arm
 
 
+def profile_velocity_bounds(
+    q: np.ndarray,
+    v_max: np.ndarray,
+    dq_offset: np.ndarray,
+    ddq_dec: np.ndarray,
+    q_low: np.ndarray,
+    q_up: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Franka's position-dependent joint velocity limits (lower, upper) [rad/s] at ``q``.
+
+    ``upper = min(v_max, max(0, -dq_offset + sqrt(max(0, 2 ddq_dec (q_up - q)))))`` and
+    ``lower = max(-v_max, min(0, dq_offset - sqrt(max(0, 2 ddq_dec (q - q_low)))))``.
+    """
+    upper = np.minimum(
+        v_max, np.maximum(0.0, -dq_offset + np.sqrt(np.maximum(0.0, 2 * ddq_dec * (q_up - q))))
+    )
+    lower = np.maximum(
+        -v_max, np.minimum(0.0, dq_offset - np.sqrt(np.maximum(0.0, 2 * ddq_dec * (q - q_low))))
+    )
+    return lower, upper
+
+
 def braking_speed(distance: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
     """Largest speed [rad/s] from which a joint can stop within ``distance`` [rad].
 
@@ -40,7 +62,13 @@ class AccelerationLimit(mink.Limit):
     """
 
     def __init__(
-        self, robot: Arm, braking_margin: float = 0.9, max_stopping_distance: float | None = None
+        self,
+        robot: Arm,
+        braking_margin: float = 0.9,
+        max_stopping_distance: float | None = None,
+        velocity_profile: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+        j_max: np.ndarray | None = None,
+        profile_margin: float = 0.9,
     ):
         self.indices = robot.dof_idx.copy()
         self.indices.setflags(write=False)
@@ -53,14 +81,29 @@ class AccelerationLimit(mink.Limit):
         """If set [rad]: no joint moves faster than it can stop within this distance (arms
         with low acceleration limits: near a singularity joint speeds grow, and braking
         from them would carry the arm deep into it)."""
+        self.velocity_profile = velocity_profile
+        """(dq_offset [rad/s], ddq_dec [rad/s^2], q_low, q_up [rad]) of Franka's
+        position-dependent velocity limits, or None. The bound used is
+        ``profile_margin`` times the profile at the current position."""
+        self.profile_margin = profile_margin
+        self.j_max = None if j_max is None else np.asarray(j_max, float)
+        """Jerk limits [rad/s^3] between successive commands, or None."""
         self.nv = robot.model.nv
         self._dt = None
         self.qdot_prev = np.zeros(len(self.indices))
         """Arm joint velocity of the previous step [rad/s]."""
+        self.qddot_prev = np.zeros(len(self.indices))
+        """Arm joint acceleration of the previous step [rad/s^2] (for the jerk bound)."""
 
-    def set_previous_velocity(self, qdot_arm: np.ndarray) -> None:
-        """Record the arm velocity just applied [rad/s]."""
-        self.qdot_prev = np.array(qdot_arm, dtype=float)
+    def set_previous_velocity(self, qdot_arm: np.ndarray, dt: float | None = None) -> None:
+        """Record the arm velocity just applied [rad/s] (and, given ``dt`` [s], the
+        acceleration it took; without ``dt`` the arm is taken to be unaccelerated).
+        """
+        qdot_arm = np.array(qdot_arm, dtype=float)
+        self.qddot_prev = (
+            np.zeros(len(qdot_arm)) if dt is None else (qdot_arm - self.qdot_prev) / dt
+        )
+        self.qdot_prev = qdot_arm
 
     def box_bounds(
         self, configuration: mink.Configuration, dt: float
@@ -93,6 +136,24 @@ class AccelerationLimit(mink.Limit):
         if self._v_stop is not None:  # never empty: at worst, brake at the full rate
             v_hi = np.maximum(np.minimum(v_hi, self._v_stop), self.qdot_prev - dv)
             v_lo = np.minimum(np.maximum(v_lo, -self._v_stop), self.qdot_prev + dv)
+        if self.velocity_profile is not None:
+            # Evaluated where the joint would be at the end of the step at that speed:
+            # the profile falls toward a limit, so this holds over the whole step.
+            lo, hi = profile_velocity_bounds(q, self.v_max, *self.velocity_profile)
+            hi = profile_velocity_bounds(q + hi * dt, self.v_max, *self.velocity_profile)[1]
+            lo = profile_velocity_bounds(q + lo * dt, self.v_max, *self.velocity_profile)[0]
+            v_hi = np.maximum(np.minimum(v_hi, self.profile_margin * hi), self.qdot_prev - dv)
+            v_lo = np.minimum(np.maximum(v_lo, self.profile_margin * lo), self.qdot_prev + dv)
+        if self.j_max is not None:
+            # |qddot_k - qddot_{k-1}| <= j_max dt, within the box above (never empty: the
+            # previous acceleration was within a_max, so its jerk window meets the box).
+            dj = self.j_max * dt
+            j_lo = self.qdot_prev + (self.qddot_prev - dj) * dt
+            j_hi = self.qdot_prev + (self.qddot_prev + dj) * dt
+            v_lo, v_hi = (
+                np.maximum(v_lo, np.minimum(j_lo, v_hi)),
+                np.minimum(v_hi, np.maximum(j_hi, v_lo)),
+            )
         return v_lo * dt, v_hi * dt
 
     def compute_qp_inequalities(

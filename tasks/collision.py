@@ -66,6 +66,9 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     """
 
     min_distance: float = float("inf")
+    braking_deceleration: float = BRAKING_DECELERATION
+    """Deceleration [m/s^2] the approach is planned with (lower for arms with low joint
+    acceleration limits)."""
     base_detection_distance: float = DETECTION_DISTANCE
     margin_slack: float = 0.0
     """How much of the minimum distance [m] the approach may use this step (0 normally;
@@ -88,13 +91,15 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         state = np.hstack(
             [data.geom_xpos[self._geoms], data.geom_xmat[self._geoms] * self._rot_scale]
         )
+        if self._xpos_prev is not None and np.array_equal(state, self._xpos_prev):
+            return  # the same configuration again (a re-solve within one step): keep it
         speed = 0.0
         if self._xpos_prev is not None:
             change = state - self._xpos_prev
             # sqrt(a^2 + b^2) >= (a + b) / sqrt(2): the sqrt(2) keeps it an upper bound.
             speed = 2.0 * np.sqrt(2.0 * float((change * change).sum(axis=1).max())) / dt
         self._xpos_prev = state
-        stop = speed * speed / (2.0 * BRAKING_DECELERATION)
+        stop = speed * speed / (2.0 * self.braking_deceleration)
         self.collision_detection_distance = self.base_detection_distance + stop + 2.0 * speed * dt
 
     def reset_motion(self) -> None:
@@ -125,7 +130,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             )
         self.min_distance = float(gap.min()) + self.minimum_distance_from_collisions
         gap = gap + self.margin_slack
-        braking = braking_speed(gap, BRAKING_DECELERATION, dt) * dt
+        braking = braking_speed(gap, self.braking_deceleration, dt) * dt
         h = h.copy()
         # Inside the (possibly slackened) margin: no further approach (mink's rule).
         h[rows] = np.maximum(np.minimum(self.gain * gap, braking), 0.0) + self.bound_relaxation
@@ -159,7 +164,10 @@ def _collision_geoms(model, bodies: tuple[str, ...], meshes_only: bool) -> list[
 
 
 def make_collision_limits(
-    robot: Arm, groups: tuple[CollisionGroup, ...], meshes_only: bool = False
+    robot: Arm,
+    groups: tuple[CollisionGroup, ...],
+    meshes_only: bool = False,
+    braking_deceleration: float = BRAKING_DECELERATION,
 ) -> list[CollisionLimit]:
     """One :class:`CollisionLimit` per distinct minimum distance over the groups."""
     m = robot.model
@@ -170,7 +178,7 @@ def make_collision_limits(
             m.geom(name).id for name in group.against_geoms
         ]
         by_distance.setdefault(group.min_distance, []).append((side_a, side_b))
-    return [
+    limits = [
         CollisionLimit(
             m,
             pairs,
@@ -180,3 +188,6 @@ def make_collision_limits(
         )
         for distance, pairs in by_distance.items()
     ]
+    for limit in limits:
+        limit.braking_deceleration = braking_deceleration
+    return limits

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import pathlib
+import textwrap
 
 import matplotlib
 
@@ -69,7 +70,7 @@ def plot_scenario(
     for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
-    fig.suptitle(f"A/B: {name}\n{description}", fontsize=10)
+    fig.suptitle(f"A/B: {name}\n" + "\n".join(textwrap.wrap(description, 110)), fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -267,6 +267,7 @@ def make_source(args: argparse.Namespace, robot: Robot) -> CommandSource:
 
 def run(args: argparse.Namespace) -> tuple[int, object]:
     """Run a session; return (exit code, viewer or None)."""
+    signal.signal(signal.SIGTERM, _on_sigterm)  # before anything slow: no signal is lost
     robot = load_robot(args.robot)
     paths = output_paths(args)
     for what, path in paths.items():
@@ -290,7 +291,6 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
             "script": args.script,
         },
     )
-    signal.signal(signal.SIGTERM, _on_sigterm)
     code, reason = 0, "error"
     try:
         if args.script:
@@ -340,6 +340,8 @@ def main(argv: list[str] | None = None) -> int:
         code = 1
     except KeyboardInterrupt:
         code = 130
+    except SessionTerminated:
+        code = 143
     if viewer is not None:
         # Outputs are written. Close the window deliberately and skip interpreter
         # teardown: glfw.terminate at exit can segfault (mujoco#790).

@@ -51,9 +51,9 @@ ROUNDS = 3
 """Each variant runs the stream this many times, interleaved with the others."""
 
 
-def stream() -> list[np.ndarray]:
-    """The benchmark's twist stream (stretch then circle)."""
-    sc = build_scenarios(RATE)
+def stream(robot: Robot | None = None) -> list[np.ndarray]:
+    """The benchmark's twist stream (stretch then circle), turned toward the robot."""
+    sc = build_scenarios(RATE, robot)
     ticks = sc["stretch"]().ticks + sc["circle"]().ticks
     return [t.twist for t in ticks]
 
@@ -278,7 +278,7 @@ def bench_teleop_tick(robot: Robot, twists) -> np.ndarray:
 
 def bench_ab_throughput(robot: Robot) -> dict[str, float]:
     """Simulated seconds per wall second, one controller, kinematic mode."""
-    scenario = build_scenarios(RATE)["random"]()
+    scenario = build_scenarios(RATE, robot)["random"]()
     controllers = {
         "DLS": DLSController(robot),
         "QP daqp (core problem)": QPController(robot, **CORE_PROBLEM),
@@ -319,6 +319,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--quick", action="store_true", help="skip the reference and scaling runs")
     p.add_argument("--profile", action="store_true", help="also profile the QP step")
+    p.add_argument("--robot", choices=sorted(ROBOTS), default="panda", help="the arm measured")
     args = p.parse_args(argv)
     warnings.filterwarnings("ignore")
     try:
@@ -329,16 +330,17 @@ def main(argv: list[str] | None = None) -> int:
         )
     except ImportError:
         blas = f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}"
-    twists = stream()
+    robot = load_robot(args.robot)
+    twists = stream(robot)
     print(
         f"Benchmark: {len(twists)} steps at {RATE:g} Hz (stretch + circle), warm-up {WARMUP}; "
         f"BLAS: {blas}. Metrics counted on both sides of every ratio."
     )
-    robot = load_robot("panda")
     panda = bench_controllers(robot, twists, include_reference=not args.quick)
     print_table(
-        "Panda (7 arm joints + 2 fingers): per step incl. kinematics and metrics; QP rows without"
-        " a suffix solve the core problem (frame + posture + position and velocity limits)",
+        f"{robot.spec.description} ({robot.n_arm} arm joints, nv {robot.model.nv}): per step "
+        "incl. kinematics and metrics; QP rows without a suffix solve the core problem (frame "
+        "+ posture + position and velocity limits)",
         panda,
         "DLS (closed form)",
     )
@@ -355,7 +357,7 @@ def main(argv: list[str] | None = None) -> int:
         "A/B runner throughput (random scenario, kinematic): "
         + ", ".join(f"{k}: {v:.0f} simulated s per wall s" for k, v in thr.items())
     )
-    if not args.quick:
+    if not args.quick and robot.name == "panda":
         iiwa = bench_controllers(load_robot("iiwa14"), twists, include_reference=False)
         print_table("iiwa 14 (7 joints, no fingers)", iiwa, "DLS (closed form)")
         one = bench_chain(1, twists)

@@ -2,6 +2,8 @@
 
 - ``ab_<scenario>.png``, ``ab_overview.png``, ``ab_summary.md`` / ``.csv``: the A/B
   runner on every scenario (``python -m teleop.ab --scenario all --out figures``);
+- the same for the UR5e and the SO-ARM100 in ``figures/ur5e/`` and ``figures/so_arm100/``
+  (``python -m teleop.ab --robot ur5e --scenario all --out figures/ur5e``);
 - ``day3_dls_condition.png`` / ``day3_qp_condition.png``: the Day 3 lab's figure from
   the scripted ``day3`` session, plain DLS (the lab) and the QP;
 - ``switch_condition.png``: one session, the stretch under the QP, then switched live
@@ -20,6 +22,8 @@ def main(argv: list[str] | None = None) -> int:
     """Regenerate the figures; return non-zero if any step failed."""
     out = "figures"
     code = ab.main(["--scenario", "all", "--out", out])
+    for robot in ("ur5e", "so_arm100"):
+        code |= ab.main(["--robot", robot, "--scenario", "all", "--out", f"{out}/{robot}"])
     with tempfile.TemporaryDirectory() as tmp:
         for args in (
             ["--script", "day3", "--controller", "dls", "--plot", f"{out}/day3_dls_condition.png"],

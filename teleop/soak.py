@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from controller import QPController, Robot, Status, load_robot
+from controller.registry import ROBOTS
 
 from .devices.base import FULL_SPEED
 from .keymap import MOTION_KEYS, twist_from_keys
@@ -185,10 +186,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--minutes", type=float, default=60.0, help="simulated minutes per solver")
     p.add_argument("--solvers", default="daqp,osqp")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--robot", choices=sorted(ROBOTS), default="panda")
     args = p.parse_args(argv)
     if not (np.isfinite(args.minutes) and args.minutes > 0):
         p.error("--minutes must be > 0")
-    robot = load_robot("panda")
+    robot = load_robot(args.robot)
     ok = True
     for solver in args.solvers.split(","):
         c = soak(robot, solver, args.minutes, args.seed, progress=True)
@@ -203,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         ok &= bad == 0 and growth < 5.0
         print(
-            f"\nSoak {solver}: {c.steps} steps ({args.minutes:g} simulated min, {c.wall_s:.0f} s wall)"
+            f"\nSoak {robot.name} {solver}: {c.steps} steps ({args.minutes:g} simulated min, {c.wall_s:.0f} s wall)"
         )
         for key, value in asdict(c).items():
             if key not in ("solver", "steps", "wall_s"):

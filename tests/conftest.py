@@ -24,6 +24,20 @@ def panda():
     return load_robot("panda")
 
 
+@pytest.fixture(scope="session")
+def ur5e():
+    from controller import load_robot
+
+    return load_robot("ur5e")
+
+
+@pytest.fixture(scope="session")
+def so_arm100():
+    from controller import load_robot
+
+    return load_robot("so_arm100")
+
+
 def _start_xvfb():
     import shutil
     import subprocess

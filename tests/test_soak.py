@@ -16,3 +16,15 @@ def test_random_teleop_with_faults_keeps_every_limit(panda, solver):
     assert c.contacts == 0
     assert c.invalid_commands_held > 0 and c.timeouts > 0  # the faults were exercised
     assert c.rss_end_mib - c.rss_minute1_mib < 5.0
+
+
+@pytest.mark.parametrize("name", ["ur5e", "so_arm100"])
+def test_new_arms_soak_without_violations(name, request):
+    robot = request.getfixturevalue(name)
+    c = soak(robot, "daqp", minutes=2.0, seed=2)
+    assert c.exceptions == 0 and c.nan_steps == 0
+    assert c.position_violations == 0, c.worst_position_violation_rad
+    assert c.velocity_violations == 0, c.worst_velocity_ratio
+    assert c.acceleration_violations == 0, c.worst_acceleration_ratio
+    assert c.contacts == 0
+    assert c.invalid_commands_held > 0 and c.timeouts > 0
