@@ -143,8 +143,9 @@ class QPController(Controller):
             lm_damping=p.lm_damping,
         )
         self.tasks: list[mink.Task] = [self.frame_task]
-        if p.posture_cost > 0.0:
-            self.tasks.append(make_posture_task(robot, p.posture_cost))
+        self.posture_task = make_posture_task(robot, p.posture_cost) if p.posture_cost > 0 else None
+        if self.posture_task is not None:
+            self.tasks.append(self.posture_task)
         self.acceleration_limit = (
             AccelerationLimit(
                 robot,
@@ -188,6 +189,13 @@ class QPController(Controller):
         self.margin_relaxations = 0
         """Steps where the approach ate into a collision margin to keep the acceleration limit."""
         super().__init__(robot, leash, singularity, command_timeout)
+
+    def set_posture_target(self, q: np.ndarray) -> None:
+        """Pull the null space toward ``q`` (nq,) instead of home (a real arm keeps the
+        posture it was started in).
+        """
+        if self.posture_task is not None:
+            self.posture_task.set_target(np.asarray(q, float))
 
     @property
     def solver(self) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.resources
 import importlib.util
 import pathlib
@@ -11,7 +12,12 @@ import mujoco
 import mujoco_menagerie as mm
 import numpy as np
 
-from .exceptions import ModelNotFoundError, UnknownRobotError, UnknownSiteError
+from .exceptions import (
+    InvalidParameterError,
+    ModelNotFoundError,
+    UnknownRobotError,
+    UnknownSiteError,
+)
 from .registry import ROBOTS, RobotSpec
 
 
@@ -60,6 +66,23 @@ class Robot:
     def n_arm(self) -> int:
         """Number of arm joints."""
         return len(self.arm_joints)
+
+    def with_limits(
+        self, v_max: np.ndarray | None = None, acceleration_factor: float = 1.0
+    ) -> Robot:
+        """The same robot with tighter limits: joint velocities [rad/s] capped at
+        ``v_max`` (e.g. a client's own), accelerations scaled by ``acceleration_factor``
+        in (0, 1] (like franky's relative dynamics factor).
+        """
+        if not 0.0 < acceleration_factor <= 1.0:
+            raise InvalidParameterError(
+                f"acceleration factor must be in (0, 1], got {acceleration_factor}"
+            )
+        v = self.v_max if v_max is None else np.minimum(self.v_max, np.asarray(v_max, float))
+        a = self.a_max * acceleration_factor
+        for arr in (v, a):
+            arr.setflags(write=False)
+        return dataclasses.replace(self, v_max=v, a_max=a)
 
     def arm_limit_margin(self, q: np.ndarray) -> np.ndarray:
         """Distance of each arm joint to its nearer limit [rad]; negative if violated."""

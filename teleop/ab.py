@@ -20,7 +20,7 @@ from controller import DLSController, QPController, Robot, TeleopIKError, load_r
 from .ab_metrics import RunSummary, summarize
 from .ab_report import plot_overview, plot_scenario, write_tables
 from .cli_args import add_controller_options, non_negative
-from .plant import Plant
+from .plants import PhysicsPlant
 from .scenarios import Scenario, build_scenarios, scenario_names
 from .scripts import from_log
 from .session_log import load_log
@@ -127,7 +127,7 @@ def run_one(robot: Robot, controller, scenario: Scenario, rate: float, sim: str)
         tcp_pos=np.empty((n, 3)),
     )
     status = []
-    plant = Plant(robot, sim) if sim == "physics" else None
+    plant = PhysicsPlant(robot) if sim == "physics" else None
     q0 = scenario.q_start(robot)
     controller.reset(q0)
     if plant is not None:
@@ -143,7 +143,7 @@ def run_one(robot: Robot, controller, scenario: Scenario, rate: float, sim: str)
             trace[name][i] = getattr(r, name)
         status.append(r.status.value)
         if plant is not None:
-            plant.apply(r.q, dt, gripper_closed=False)
+            plant.apply(r.q, r.qdot, dt, gripper_closed=False)
             trace["q_plant"][i] = plant.data.qpos
         else:
             trace["q_plant"][i] = r.q

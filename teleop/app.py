@@ -26,7 +26,7 @@ from .devices import DEVICES, CommandSource, DeviceError, ScriptSource
 from .hud import TextOverlay, draw_markers, hud_lines
 from .keymap import bindings_text
 from .outputs import OutputError, check_writable
-from .plant import Plant
+from .plants import PLANTS, FrankyPlant, Plant, PlantError
 from .plot import plot_condition, summary_lines
 from .record import record_video
 from .scripts import SCRIPTS, from_log
@@ -82,6 +82,39 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="PATH.mp4",
         help="render an offscreen video of the session (HUD burned in)",
     )
+    p.add_argument(
+        "--plant",
+        choices=sorted(PLANTS),
+        default=None,
+        help="what the controller drives (default: --sim's simulation); franky: a Franka "
+        "arm at --host (or franky-sim)",
+    )
+    p.add_argument("--host", default=None, help="the robot's (FCI) address for --plant franky")
+    p.add_argument(
+        "--no-realtime",
+        action="store_true",
+        help="franky without a realtime kernel (franky-sim, a test machine; not a real arm)",
+    )
+    p.add_argument(
+        "--allow-dls-on-robot",
+        action="store_true",
+        help="allow --controller dls on a real arm (plain DLS leaves the joint range: its "
+        "commands then pass the same limit filter)",
+    )
+    p.add_argument(
+        "--tracking-threshold",
+        type=positive,
+        default=0.05,
+        help="stop a real arm whose measured joints leave the reference by more [rad] (0.05)",
+    )
+    p.add_argument(
+        "--dynamics-factor",
+        type=positive,
+        default=0.5,
+        help="fraction of the published velocity and acceleration limits used on a real arm "
+        "(franky's relative dynamics factor; default 0.5)",
+    )
+    p.add_argument("--unsafe-no-limit-filter", action="store_true", help=argparse.SUPPRESS)
     # Test hook: raise inside the scripted loop after N ticks (outputs must still be written).
     p.add_argument("--inject-fault", type=int, default=None, help=argparse.SUPPRESS)
     return p
@@ -129,13 +162,21 @@ def check_display() -> None:
 
 
 def run_scripted(session: Session, duration: float | None, fault_after: int | None = None) -> str:
-    """Drive the session from a script as fast as it computes; return the end reason."""
+    """Drive the session from a script (as fast as it computes on a simulation, in real
+    time on a real arm); return the end reason.
+    """
     source = session.source
     n = len(source) if duration is None else min(len(source), round(duration / session.dt))
+    real = session.plant.is_real
+    limiter = RateLimiter(frequency=1.0 / session.dt, warn=False) if real else None
     for i in range(n):
         if fault_after is not None and i >= fault_after:
             raise RuntimeError(f"injected fault after {fault_after} ticks (--inject-fault)")
         session.tick()
+        if session.state.quit_requested:
+            return "quit"
+        if limiter is not None:
+            limiter.sleep()
     return "script end" if n == len(source) else "duration"
 
 
@@ -265,6 +306,28 @@ def make_source(args: argparse.Namespace, robot: Robot) -> CommandSource:
     return DEVICES[args.device]()
 
 
+def make_plant(args: argparse.Namespace, robot: Robot) -> Plant:
+    """The plant the flags ask for; refuses unsafe combinations before anything moves."""
+    name = args.plant or args.sim
+    if name != "franky":
+        return PLANTS[name](robot)
+    if not args.host:
+        raise TeleopIKError("--plant franky needs --host ADDRESS (franky-sim: --host 127.0.0.1)")
+    if args.controller == "dls" and not args.allow_dls_on_robot:
+        raise TeleopIKError(
+            "plain DLS on a real arm leaves the joint range (see the A/B table): use the QP, "
+            "or pass --allow-dls-on-robot to send it through the limit filter"
+        )
+    return FrankyPlant(
+        robot,
+        args.host,
+        realtime=not args.no_realtime,
+        limit_filter=not args.unsafe_no_limit_filter,
+        tracking_threshold=args.tracking_threshold,
+        dynamics_factor=min(args.dynamics_factor, 1.0),
+    )
+
+
 def run(args: argparse.Namespace) -> tuple[int, object]:
     """Run a session; return (exit code, viewer or None)."""
     signal.signal(signal.SIGTERM, _on_sigterm)  # before anything slow: no signal is lost
@@ -272,25 +335,33 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
     paths = output_paths(args)
     for what, path in paths.items():
         check_writable(path, what)
+    plant = make_plant(args, robot)
     source = make_source(args, robot)
     viewer = None
-    source.start()
-    controllers = make_controllers(robot, args)
-    session = Session(
-        robot,
-        controllers,
-        active=args.controller,
-        source=source,
-        rate=args.rate,
-        plant=Plant(robot, args.sim),
-        meta={
-            "controller": args.controller,
-            "solver": args.solver,
-            "damping": args.damping,
-            "lm_damping": args.lm_damping,
-            "script": args.script,
-        },
-    )
+    plant.start()
+    robot = plant.robot  # a real arm's client may tighten the limits
+    try:
+        source.start()
+        session = Session(
+            robot,
+            make_controllers(robot, args),
+            active=args.controller,
+            source=source,
+            rate=args.rate,
+            plant=plant,
+            meta={
+                "plant": plant.mode,
+                "controller": args.controller,
+                "solver": args.solver,
+                "damping": args.damping,
+                "lm_damping": args.lm_damping,
+                "script": args.script,
+            },
+        )
+    except BaseException:
+        plant.stop()
+        source.stop()
+        raise
     code, reason = 0, "error"
     try:
         if args.script:
@@ -312,10 +383,18 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
         code, reason = 130, "ctrl-c"
     except SessionTerminated:
         code, reason = 143, "sigterm"
+    except PlantError as exc:
+        code, reason = 3, str(exc)
+        print(f"teleop: error: {exc}", file=sys.stderr)
     except Exception as exc:
         code, reason = 1, f"error: {exc}"
         print(f"teleop: error in the control loop: {type(exc).__name__}: {exc}", file=sys.stderr)
     finally:
+        try:
+            plant.stop()  # a real arm is brought to rest before anything else
+        except Exception as exc:
+            print(f"teleop: error: stopping the {plant.mode} plant: {exc}", file=sys.stderr)
+            code = code or 3
         source.stop()
         if not write_outputs(session, paths, args.rate, reason) and code == 0:
             code = 1
@@ -332,7 +411,7 @@ def main(argv: list[str] | None = None) -> int:
     except OutputError as exc:
         print(f"teleop: error: {exc}", file=sys.stderr)
         code = 2
-    except DeviceError as exc:
+    except (DeviceError, PlantError) as exc:
         print(f"teleop: error: {exc}", file=sys.stderr)
         code = 2
     except TeleopIKError as exc:

@@ -35,6 +35,7 @@ class Action(str, Enum):
     PAUSE = "pause"
     FASTER = "faster"
     SLOWER = "slower"
+    RECOVER = "recover"
     QUIT = "quit"
 
 
@@ -48,6 +49,7 @@ ACTION_KEYS: dict[str, Action] = {
     "=": Action.FASTER,
     "+": Action.FASTER,
     "-": Action.SLOWER,
+    "r": Action.RECOVER,
     "esc": Action.QUIT,
 }
 
@@ -64,6 +66,7 @@ BINDINGS = (
     ("C", "switch QP <-> DLS"),
     ("F", "command frame world <-> tool"),
     ("Space / P", "pause"),
+    ("R", "recover a real arm from a fault"),
     ("Esc", "quit (writes plot and log)"),
 )
 

@@ -87,11 +87,34 @@ def switch(rate: float) -> list[ScriptTick]:
     )
 
 
+def stall(seconds: float, rate: float) -> list[ScriptTick]:
+    """No fresh command for a while (a frozen input): the 0.1 s timeout must brake."""
+    return [ScriptTick(fresh=False) for _ in range(round(seconds * rate))]
+
+
+def robot_check(rate: float) -> list[ScriptTick]:
+    """The real-arm check: a circle, the stretch into the singularity, home, a long yaw
+    into joint 7's limit, then a push cut off by a stalled input (about 40 s).
+    """
+    return (
+        circle(rate)
+        + stretch(rate)
+        + press(Action.HOME)
+        + hold((), 6.0, rate)
+        + hold(("z",), 8.0, rate)
+        + hold(("x",), 2.0, rate)
+        + hold(("a",), 1.0, rate)
+        + stall(1.0, rate)
+        + hold((), 1.0, rate)
+    )
+
+
 SCRIPTS: dict[str, Callable[[float], list[ScriptTick]]] = {
     "circle": circle,
     "stretch": stretch,
     "day3": day3,
     "switch": switch,
+    "robot_check": robot_check,
 }
 
 

@@ -17,7 +17,7 @@ from controller import Controller, Robot, Status, StepResult
 from .devices.base import CommandSource, DeviceCommand
 from .devices.script import ScriptSource
 from .keymap import Action, Speeds
-from .plant import Plant
+from .plants import KinematicPlant, Plant, TrackingFault
 from .session_log import SessionLog
 
 
@@ -57,7 +57,7 @@ class Session:
         self.controllers = controllers
         self.state = SessionState(active=active)
         self.dt = 1.0 / rate
-        self.plant = plant or Plant(robot)
+        self.plant = plant or KinematicPlant(robot)
         self.speeds = speeds or Speeds()
         self.source = source or ScriptSource([])
         self.t = 0.0
@@ -70,14 +70,24 @@ class Session:
                 rate=rate,
                 dt=self.dt,
                 sim=self.plant.mode,
+                wall0_monotonic=self._wall0,
                 device=getattr(self.source, "device", self.source.name),
                 raw_names=list(self.source.raw_names),
             )
         )
         q_start = robot.q_home if q_start is None else np.asarray(q_start, float)
+        self.plant.reset(q_start)
+        if self.plant.is_real:  # a real arm starts where it is, and keeps that posture
+            q_start = self.plant.measured_q
         for ctrl in controllers.values():
             ctrl.reset(q_start)
-        self.plant.reset(q_start)
+            if self.plant.is_real and hasattr(ctrl, "set_posture_target"):
+                ctrl.set_posture_target(q_start)
+        self.max_deviation = 0.0
+        """Largest measured-vs-reference arm joint deviation so far [rad]."""
+        self._q_reached = q_start.copy()
+        """The reference the plant should have reached by now: the previous tick's (the
+        command sent this tick moves the arm during the next interval)."""
 
     @property
     def controller(self) -> Controller:
@@ -109,6 +119,8 @@ class Session:
             s.speed_scale = max(s.speed_scale / self.speeds.scale_step, self.speeds.scale_min)
         elif action is Action.QUIT:
             s.quit_requested = True
+        elif action is Action.RECOVER:
+            self.plant.recover()
 
     def command_twist(self, cmd: DeviceCommand) -> np.ndarray:
         """World twist [m/s, rad/s] for a device command at the current scale and frame."""
@@ -153,11 +165,29 @@ class Session:
             s.homing = r.status is Status.HOMING
         else:
             r = ctrl.step(twist if cmd.fresh else None, self.dt)
-        self.plant.apply(r.q, self.dt, s.gripper_closed)
+        self.plant.apply(r.q, r.qdot, self.dt, s.gripper_closed)
         self._log(r, cmd, twist)
+        self._check_tracking(r)
         self.t += self.dt
         self.last = r
         return r
+
+    def _check_tracking(self, r: StepResult) -> None:
+        """Closed loop on the measured state: a TrackingFault past the plant's threshold."""
+        threshold = self.plant.tracking_threshold
+        if threshold is None:
+            return
+        idx = self.robot.qpos_idx
+        deviation = np.abs(self.plant.measured_q[idx] - self._q_reached[idx])
+        self._q_reached = r.q.copy()
+        worst = float(deviation.max())
+        self.max_deviation = max(self.max_deviation, worst)
+        if worst > threshold:
+            joint = self.robot.arm_joints[int(deviation.argmax())]
+            raise TrackingFault(
+                f"tracking fault: {joint} is {worst:.3f} rad from the commanded reference "
+                f"(threshold {threshold:g} rad); the arm was stopped"
+            )
 
     def _log(self, r: StepResult, cmd: DeviceCommand, twist: np.ndarray) -> None:
         p_tcp, quat_tcp = self.controller.tcp_pose_arrays()
@@ -176,7 +206,7 @@ class Session:
                 "twist_applied": r.twist_applied,
                 "q": r.q,
                 "qdot": r.qdot,
-                "q_plant": self.plant.data.qpos.copy(),
+                "q_plant": self.plant.measured_q,
                 "tcp_pos": p_tcp,
                 "tcp_quat": quat_tcp,
                 "target_pos": target[4:],

@@ -1,0 +1,217 @@
+"""``python -m teleop.robot_check``: fly a scripted session on franky-sim and check it.
+
+Starts a headless franky-sim server in this process on a loopback address, records the
+arm's state at the simulator's 1 kHz, runs ``python -m teleop --robot fr3 --plant franky``
+on it (the ``robot_check`` script: circle, stretch into the singularity, a yaw into joint
+7's limit, a stalled input) and reports, from the recorded trajectory, the margins to
+Franka's published limits (``teleop.limit_check``), the TCP tracking error and the
+command-to-motion latency. Run it before flying a real FR3 with new settings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from controller import Robot, TeleopIKError, load_robot
+
+from .limit_check import LimitReport, check_trajectory
+from .session_log import load_log
+
+try:
+    import franky_sim
+    from franky_sim.mujoco_simulator import MujocoSimulator
+except ImportError:
+    franky_sim = None
+
+
+@dataclass
+class Recording:
+    """The simulated arm's state at every simulator tick."""
+
+    wall: list[float] = field(default_factory=list)
+    sim_time: list[float] = field(default_factory=list)
+    q: list[np.ndarray] = field(default_factory=list)
+    dq: list[np.ndarray] = field(default_factory=list)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(wall [s], sim time [s], q (N,7), dq (N,7))."""
+        with self.lock:
+            return (
+                np.array(self.wall),
+                np.array(self.sim_time),
+                np.array(self.q),
+                np.array(self.dq),
+            )
+
+
+class FrankySim:
+    """A franky-sim server (MuJoCo, headless) on ``host``, recording every tick."""
+
+    def __init__(self, host: str = "127.0.0.1"):
+        if franky_sim is None:
+            raise TeleopIKError("the robot check needs franky-sim: pip install franky-sim")
+        self.host = host
+        self.recording = Recording()
+        self._sim = None
+        self._server = None
+
+    def __enter__(self) -> FrankySim:
+        recording = self.recording
+
+        class _Recorder(franky_sim.SimulationServer):
+            def run_once(self, realtime=True):
+                super().run_once(realtime)
+                data = self.sim.robots[0].data
+                with recording.lock:
+                    recording.wall.append(time.monotonic())
+                    recording.sim_time.append(float(data.time))
+                    recording.q.append(data.qpos[:7].copy())
+                    recording.dq.append(data.qvel[:7].copy())
+
+        self._sim = MujocoSimulator(enable_visualization=False)
+        self._sim.__enter__()
+        self._sim.add_robot()
+        self._server = _Recorder(self._sim, hostname_candidates=[self.host])
+        self._server.init()
+        self._server.run_async()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def stop(self) -> None:
+        """Stop the server (idempotent; a running client loses its connection)."""
+        server, self._server = self._server, None
+        if server is not None:
+            server.cleanup()
+            self._sim.__exit__(None, None, None)
+
+
+def tcp_tracking_error_mm(robot: Robot, q_ref: np.ndarray, q_meas: np.ndarray) -> np.ndarray:
+    """|TCP(measured q) - TCP(reference q one tick earlier)| [mm] per tick."""
+    data = mujoco.MjData(robot.model)
+
+    def tcp(q):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(robot.model, data)
+        return data.site_xpos[robot.tcp_site_id].copy()
+
+    return np.array(
+        [
+            1000 * np.linalg.norm(tcp(m) - tcp(r))
+            for r, m in zip(q_ref[:-1], q_meas[1:], strict=True)
+        ]
+    )
+
+
+def command_latency_ms(log, recording: Recording) -> float:
+    """Wall time from the first non-zero command sent to the first sampled motion [ms]
+    (both clocks are the system's monotonic clock).
+    """
+    log_wall0 = float(log.meta["wall0_monotonic"])
+    wall, _, _, dq = recording.arrays()
+    moving = np.flatnonzero(np.abs(log.arrays["qdot"][:, :7]).max(axis=1) > 1e-3)
+    if not len(moving):
+        return float("nan")
+    t_cmd = log_wall0 + log.arrays["wall"][moving[0]]
+    after = (wall >= t_cmd) & (np.abs(dq).max(axis=1) > 1e-3)
+    return float(1000 * (wall[np.argmax(after)] - t_cmd)) if after.any() else float("nan")
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """What one checked session did."""
+
+    exit_code: int
+    end_reason: str
+    limits: LimitReport
+    tracking_rms_mm: float
+    tracking_max_mm: float
+    latency_ms: float
+    ticks: int
+
+
+def run_check(
+    host: str = "127.0.0.1",
+    extra_args: tuple[str, ...] = (),
+    script: str = "robot_check",
+    out: pathlib.Path | None = None,
+    tracking_threshold: float = 0.1,
+) -> CheckResult:
+    """Run the scripted session on franky-sim and check what the simulator recorded.
+
+    franky-sim on a loaded 2-core machine runs at about 80 % of real time, so the arm
+    lags a real-time reference more than a robot would: the check allows 0.1 rad
+    (the app's default for a real arm is 0.05 rad).
+    """
+    robot = load_robot("fr3")
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = pathlib.Path(out or tmp)
+        with FrankySim(host) as sim:
+            time.sleep(0.2)
+            wall0 = time.monotonic()
+            # Its own process, as on a real arm (and no shared interpreter lock).
+            code = subprocess.run(
+                [
+                    sys.executable, "-m", "teleop",
+                    "--robot", "fr3", "--plant", "franky", "--host", host, "--no-realtime",
+                    "--script", script, "--log", str(folder / "check"),
+                    "--plot", str(folder / "check.png"),
+                    "--tracking-threshold", str(tracking_threshold), *extra_args,
+                ],
+                capture_output=True,
+                text=True,
+                timeout=300,
+            ).returncode  # fmt: skip
+            time.sleep(0.3)  # the stop motion settles
+        log = load_log(folder / "check.npz")
+    _, sim_t, q, dq = sim.recording.arrays()
+    start = max(0, int(np.searchsorted(sim.recording.arrays()[0], wall0)))
+    limits = check_trajectory(robot, sim_t[start:], q[start:], dq[start:])
+    err = tcp_tracking_error_mm(robot, log.arrays["q"], log.arrays["q_plant"])
+    return CheckResult(
+        exit_code=code,
+        end_reason=str(log.meta.get("end_reason")),
+        limits=limits,
+        tracking_rms_mm=float(np.sqrt(np.mean(err**2))) if len(err) else float("nan"),
+        tracking_max_mm=float(err.max()) if len(err) else float("nan"),
+        latency_ms=command_latency_ms(log, sim.recording),
+        ticks=len(log),
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the check and print the report; exit 1 if a limit was violated."""
+    p = argparse.ArgumentParser(prog="python -m teleop.robot_check", description=__doc__)
+    p.add_argument("--host", default="127.0.0.1", help="loopback address for franky-sim")
+    p.add_argument("--controller", choices=["qp", "dls"], default="qp")
+    args = p.parse_args(argv)
+    extra = () if args.controller == "qp" else (
+        "--controller", "dls", "--allow-dls-on-robot", "--unsafe-no-limit-filter",
+    )  # fmt: skip
+    result = run_check(args.host, extra)
+    print(f"\nRobot check ({args.controller}) on franky-sim at {args.host}: {result.ticks} ticks, "
+          f"exit {result.exit_code}, ended: {result.end_reason}")  # fmt: skip
+    for line in result.limits.lines():
+        print(f"  {line}")
+    print(
+        f"  TCP tracking error: RMS {result.tracking_rms_mm:.2f} mm, max {result.tracking_max_mm:.2f} mm"
+    )
+    print(f"  command-to-motion latency: {result.latency_ms:.1f} ms")
+    print("PASS" if result.limits.ok and result.exit_code == 0 else "FAIL")
+    return 0 if result.limits.ok and result.exit_code == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

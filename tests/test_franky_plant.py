@@ -1,0 +1,101 @@
+"""The franky plant against a real franky-sim server on loopback (the real franky client)."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from controller import load_robot
+from teleop.limit_check import check_trajectory
+from teleop.robot_check import FrankySim, run_check
+from teleop.session_log import load_log
+
+from .test_app import run_cli
+
+
+def test_dls_on_a_real_arm_is_refused_without_the_flag(tmp_path):
+    r = run_cli("--robot", "fr3", "--plant", "franky", "--host", "127.0.0.1", "--controller",
+                "dls", "--script", "circle", "--log", str(tmp_path / "x"))  # fmt: skip
+    assert r.returncode != 0 and "--allow-dls-on-robot" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "x.npz").exists()
+
+
+def test_franky_plant_needs_a_franka(tmp_path):
+    r = run_cli("--plant", "franky", "--host", "127.0.0.1", "--script", "circle")
+    assert r.returncode == 2 and "use --robot fr3" in r.stderr
+
+
+def test_unreachable_host_is_one_line_within_seconds(tmp_path):
+    t0 = time.monotonic()
+    r = run_cli("--robot", "fr3", "--plant", "franky", "--host", "127.0.0.254", "--script",
+                "circle", "--log", str(tmp_path / "x"))  # fmt: skip
+    assert r.returncode == 2 and time.monotonic() - t0 < 15
+    assert r.stderr.startswith("teleop: error: cannot reach the robot at 127.0.0.254:1337")
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+
+
+@pytest.fixture(scope="module")
+def circle_check(tmp_path_factory):
+    out = tmp_path_factory.mktemp("check")
+    return run_check(host="127.0.0.11", script="circle", out=out, tracking_threshold=0.05), out
+
+
+def test_qp_session_on_franky_sim_tracks_and_stays_in_the_limits(circle_check):
+    result, out = circle_check
+    assert result.exit_code == 0 and result.end_reason == "script end"
+    # What franky-sim's arm did, sampled at its 1 kHz loop: inside the position limits and
+    # the position-dependent velocity limits.
+    assert result.limits.rate_hz >= 250
+    assert result.limits.position_margin > 0 and result.limits.velocity_margin > 0
+    assert result.tracking_max_mm < 10.0 and result.tracking_rms_mm < 2.0
+    assert 0 < result.latency_ms < 50
+    # What we sent: every 60 Hz command inside Franka's limits (the stream a robot checks).
+    fr3 = load_robot("fr3")
+    log = load_log(out / "check.npz")
+    sent = check_trajectory(fr3, log.arrays["t"], log.arrays["q"][:, :7],
+                            log.arrays["qdot"][:, :7], window=1 / 60)  # fmt: skip
+    assert sent.ok, sent.lines()
+
+
+def test_connection_lost_mid_session_stops_with_outputs(tmp_path):
+    with FrankySim("127.0.0.12") as sim:
+        time.sleep(0.2)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "teleop", "--robot", "fr3", "--plant", "franky", "--host",
+             "127.0.0.12", "--no-realtime", "--script", "circle", "--log", str(tmp_path / "s"),
+             "--plot", str(tmp_path / "s.png")],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        time.sleep(4.0)
+        sim.stop()
+        _, err = proc.communicate(timeout=60)
+    assert proc.returncode not in (0, None), err
+    assert (tmp_path / "s.npz").exists() and (tmp_path / "s.png").exists()
+    assert "Traceback" not in err
+
+
+def test_sigterm_brings_the_arm_to_rest_before_exit(tmp_path):
+    with FrankySim("127.0.0.13") as sim:
+        time.sleep(0.2)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "teleop", "--robot", "fr3", "--plant", "franky", "--host",
+             "127.0.0.13", "--no-realtime", "--script", "circle", "--log", str(tmp_path / "s"),
+             "--plot", str(tmp_path / "s.png")],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        time.sleep(3.5)  # in the middle of the circle: the arm is moving
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=60)
+        exited = time.monotonic()
+        wall, _, _, dq = sim.recording.arrays()
+    assert proc.returncode == 143
+    before_exit = dq[wall <= exited][-50:]
+    # At rest when the process exited (joint 7 rings at about +-0.08 rad/s in franky-sim's
+    # own idle hold, with or without a client: the simulator's, not a command).
+    assert np.abs(before_exit[:, :6]).max() < 1e-2
+    assert np.abs(dq).max() > 0.05  # and it had been moving
+    assert os.path.exists(tmp_path / "s.npz")
