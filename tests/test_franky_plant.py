@@ -99,3 +99,17 @@ def test_sigterm_brings_the_arm_to_rest_before_exit(tmp_path):
     assert np.abs(before_exit[:, :6]).max() < 1e-2
     assert np.abs(dq).max() > 0.05  # and it had been moving
     assert os.path.exists(tmp_path / "s.npz")
+
+
+def test_plain_dls_unfiltered_is_refused_or_breaks_the_limits(tmp_path):
+    """The same kind of session through plain DLS, filter off: what the QP prevents."""
+    result = run_check(
+        host="127.0.0.14",
+        script="stretch",
+        out=tmp_path,
+        tracking_threshold=0.3,
+        extra_args=("--controller", "dls", "--allow-dls-on-robot", "--unsafe-no-limit-filter"),
+    )
+    refused = result.exit_code == 3 and "refused" in result.end_reason
+    assert refused or not result.limits.ok, (result.end_reason, result.limits.lines())
+    assert not result.limits.ok  # measured: 26x a_max and past the velocity profile
