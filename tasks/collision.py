@@ -87,18 +87,24 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             self._geoms = np.unique(np.array(self.geom_id_pairs, dtype=int).ravel())
             # |R - R'|_F = 2 sqrt(2) sin(angle / 2): scaled so a row holds r * angle.
             self._rot_scale = (self.model.geom_rbound[self._geoms] / np.sqrt(2.0))[:, None]
-        data = configuration.data
-        state = np.hstack(
-            [data.geom_xpos[self._geoms], data.geom_xmat[self._geoms] * self._rot_scale]
-        )
-        if self._xpos_prev is not None and np.array_equal(state, self._xpos_prev):
+            self._state = np.empty((len(self._geoms), 12))
+            self._change = np.empty_like(self._state)
+        q = configuration.q
+        if self._xpos_prev is not None and np.array_equal(q, self._q_prev):
             return  # the same configuration again (a re-solve within one step): keep it
+        data, state = configuration.data, self._state
+        np.take(data.geom_xpos, self._geoms, axis=0, out=state[:, :3])
+        np.multiply(data.geom_xmat[self._geoms], self._rot_scale, out=state[:, 3:])
         speed = 0.0
         if self._xpos_prev is not None:
-            change = state - self._xpos_prev
+            change = np.subtract(state, self._xpos_prev, out=self._change)
+            np.multiply(change, change, out=change)
             # sqrt(a^2 + b^2) >= (a + b) / sqrt(2): the sqrt(2) keeps it an upper bound.
-            speed = 2.0 * np.sqrt(2.0 * float((change * change).sum(axis=1).max())) / dt
-        self._xpos_prev = state
+            speed = 2.0 * np.sqrt(2.0 * float(change.sum(axis=1).max())) / dt
+            self._xpos_prev[:] = state
+        else:
+            self._xpos_prev = state.copy()
+        self._q_prev = q.copy()
         stop = speed * speed / (2.0 * self.braking_deceleration)
         self.collision_detection_distance = self.base_detection_distance + stop + 2.0 * speed * dt
 

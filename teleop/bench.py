@@ -36,6 +36,7 @@ from controller.registry import ROBOTS  # noqa: E402
 
 from .ab import build_parser as ab_parser  # noqa: E402
 from .ab import make_pair, run_one  # noqa: E402
+from .bench_refs import BareDLS, DrakeDiffIK, PlainMink  # noqa: E402
 from .devices import DeviceCommand  # noqa: E402
 from .scenarios import build_scenarios  # noqa: E402
 from .session import Session  # noqa: E402
@@ -124,7 +125,11 @@ def bench_controllers(robot: Robot, twists, include_reference: bool) -> dict[str
     for solver in ("daqp", "osqp"):
         variants[f"QP {solver}, full safety"] = QPController(robot, solver=solver)
     if include_reference:
-        variants["ref: mink.solve_ik daqp"] = MinkSolveIK(robot, "daqp")
+        variants[BARE] = BareDLS(robot)
+        variants[MINK] = PlainMink(robot)
+        if DrakeDiffIK.available and robot.spec.tcp_add is not None:
+            variants[DRAKE] = DrakeDiffIK(robot)
+        variants["ref: mink.solve_ik daqp + metrics"] = MinkSolveIK(robot, "daqp")
         variants["ref: mink.solve_ik osqp (qpsolvers)"] = MinkSolveIK(robot, "osqp")
     out: dict[str, list[np.ndarray]] = {label: [] for label in variants}
     for _ in range(ROUNDS):  # interleaved rounds: machine drift hits every variant alike
@@ -133,14 +138,46 @@ def bench_controllers(robot: Robot, twists, include_reference: bool) -> dict[str
     return {label: np.concatenate(t) for label, t in out.items()}
 
 
+BARE = "ref: bare closed-form DLS (the lab)"
+MINK = "ref: plain mink.solve_ik daqp"
+DRAKE = "ref: Drake DoDifferentialInverseKinematics"
+
+
 def print_table(title: str, results: dict[str, np.ndarray], base: str) -> None:
-    """Median, p99 and ratio to ``base`` (measured in this run)."""
+    """Median, p99 and ratios to ``base``, the bare DLS and Drake (measured in this run)."""
     b = np.median(results[base])
+    refs = [(name, np.median(results[name])) for name in (BARE, DRAKE) if name in results]
     print(f"\n{title}")
-    print(f"  {'variant':<38}{'median us':>10}{'p99 us':>10}{'x DLS':>8}")
+    head = "".join(f"{'x ' + ('bare' if n == BARE else 'Drake'):>9}" for n, _ in refs)
+    print(f"  {'variant':<44}{'median us':>10}{'p99 us':>10}{'p99/med':>8}{'x DLS':>8}{head}")
     for label, t in results.items():
         med, p99 = stats(t)
-        print(f"  {label:<38}{med:>10.1f}{p99:>10.1f}{med / b:>8.2f}")
+        cols = "".join(f"{med / r:>9.2f}" for _, r in refs)
+        print(f"  {label:<44}{med:>10.1f}{p99:>10.1f}{p99 / med:>8.2f}{med / b:>8.2f}{cols}")
+
+
+def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None:
+    """The lean-step targets, each a ratio measured in this run: met or not."""
+    med = {k: stats(v)[0] for k, v in results.items()}
+    p99 = {k: stats(v)[1] for k, v in results.items()}
+    rows = [("DLSController.step <= 2.0 x bare DLS", med["DLS (closed form)"] / med[BARE], 2.0)]
+    if DRAKE in med:
+        drake = med[DRAKE]
+        rows += [
+            ("QP core daqp <= 1.0 x Drake", med["QP daqp"] / drake, 1.0),
+            ("QP full safety daqp <= 1.6 x Drake", med["QP daqp, full safety"] / drake, 1.6),
+            ("QP full safety osqp <= 2.0 x Drake", med["QP osqp, full safety"] / drake, 2.0),
+        ]
+    rows.append(("QP core daqp < plain mink", med["QP daqp"] / med[MINK], 1.0))
+    for label in [k for k in med if k.startswith("QP")]:
+        rows.append((f"p99 <= 2 x median: {label}", p99[label] / med[label], 2.0))
+        rows.append((f"p99 < 300 us: {label}", p99[label] / 300.0, 1.0))
+    rows.append(
+        ("A/B runner >= 300 simulated s per wall s (full safety)", 300.0 / ab_full_safety, 1.0)
+    )
+    print("\nTargets (ratio measured in this run; met if <= the bound):")
+    for label, ratio, bound in rows:
+        print(f"  {'met ' if ratio <= bound else 'MISS'}  {label:<62}{ratio:>7.2f} (<= {bound:g})")
 
 
 # -- scaling: one Panda vs two Pandas side by side (MjSpec) -----------------------------
@@ -357,6 +394,8 @@ def main(argv: list[str] | None = None) -> int:
         "A/B runner throughput (random scenario, kinematic): "
         + ", ".join(f"{k}: {v:.0f} simulated s per wall s" for k, v in thr.items())
     )
+    if not args.quick:
+        print_targets(panda, thr["QP daqp, full safety"])
     if not args.quick and robot.name == "panda":
         iiwa = bench_controllers(load_robot("iiwa14"), twists, include_reference=False)
         print_table("iiwa 14 (7 joints, no fingers)", iiwa, "DLS (closed form)")

@@ -61,6 +61,17 @@ def test_qp_session_on_franky_sim_tracks_and_stays_in_the_limits(circle_check):
     assert sent.ok, sent.lines()
 
 
+def wait_for_motion(sim, timeout=30.0):
+    """Until franky-sim's arm moves (the app takes a while to start on a loaded machine)."""
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        _, _, _, dq = sim.recording.arrays()
+        if len(dq) and np.abs(dq[-20:]).max() > 0.05:
+            return
+        time.sleep(0.05)
+    raise AssertionError("the arm never moved")
+
+
 def test_connection_lost_mid_session_stops_with_outputs(tmp_path):
     with FrankySim("127.0.0.12") as sim:
         time.sleep(0.2)
@@ -70,7 +81,7 @@ def test_connection_lost_mid_session_stops_with_outputs(tmp_path):
              "--plot", str(tmp_path / "s.png")],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
-        time.sleep(4.0)
+        wait_for_motion(sim)
         sim.stop()
         _, err = proc.communicate(timeout=60)
     assert proc.returncode not in (0, None), err
@@ -87,7 +98,8 @@ def test_sigterm_brings_the_arm_to_rest_before_exit(tmp_path):
              "--plot", str(tmp_path / "s.png")],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
-        time.sleep(3.5)  # in the middle of the circle: the arm is moving
+        wait_for_motion(sim)  # in the circle: the arm is moving
+        time.sleep(0.3)
         proc.send_signal(signal.SIGTERM)
         proc.communicate(timeout=60)
         exited = time.monotonic()
