@@ -285,6 +285,12 @@ class Controller(abc.ABC):
             ):
                 # The backlog shrinks with the command: none pushes further in at a halt.
                 self.target.shrink_toward(p_tcp, quat_tcp, scale)
+            if sing_status is Status.HALTED_AT_SINGULARITY:
+                # A halt brakes the joints to rest within their acceleration limits. Holding
+                # the TCP still is not enough: along the singular direction joints move at
+                # almost no TCP cost, and with no posture task (6 joints) nothing else would
+                # stop them (measured on the UR5e: the elbow coasted through 0 at 0.6 rad/s).
+                return self._hold(Status.HALTED_AT_SINGULARITY, dt, twist, clipped, t0, metrics)
         self.target.advance_to(twist, dt, p_tcp, quat_tcp)
         try:
             out = self._solve(jac, p_tcp, quat_tcp, dt)

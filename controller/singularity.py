@@ -42,6 +42,11 @@ class SingularityParams:
     """How fast the scale may rise again [1/s] (it drops at once): no hunting."""
     max_lookahead_joint_step: float = 0.05
     """Cap on the look-ahead joint step [rad] (J^+ is huge at the singularity)."""
+    min_leaving_scale: float = 0.1
+    """A command that leaves the singularity keeps at least this fraction of its speed,
+    however deep in the arm is: a halt is only ever for motion toward it (MoveIt's rule
+    also halts leaving motion past the relaxed threshold, and an arm that coasted there
+    could never get out)."""
 
     def __post_init__(self) -> None:
         if not (1.0 <= self.lower < self.hard_stop and self.leaving_multiplier >= 1.0):
@@ -85,8 +90,10 @@ def singularity_scale(
             dq *= params.max_lookahead_joint_step / dq_norm
         moving_toward = cond_after(dq) > (cond if cond_now is None else cond_now)
     upper = params.hard_stop if moving_toward else params.hard_stop * params.leaving_multiplier
-    if cond >= upper:
+    if cond >= upper and moving_toward:
         return 0.0, Status.HALTED_AT_SINGULARITY
     scale = 1.0 - (cond - params.lower) / (upper - params.lower)
+    if not moving_toward:
+        scale = max(scale, params.min_leaving_scale)
     status = Status.DECELERATING_TOWARD_SINGULARITY if moving_toward else Status.LEAVING_SINGULARITY
     return scale, status

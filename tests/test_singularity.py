@@ -83,3 +83,30 @@ def test_dls_baseline_has_it_off_by_default_but_can_turn_it_on(panda):
         c_guarded.append(guarded.step(np.array([0.15, 0, 0, 0, 0, 0]), DT).cond)
     assert max(c_plain) > 500
     assert max(c_guarded) < 500
+
+
+def test_leaving_is_never_halted_however_deep():
+    p = SingularityParams(lower=80, hard_stop=400, leaving_multiplier=2, min_leaving_scale=0.1)
+    jac = np.hstack([np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 0.01]), np.zeros((6, 1))])
+    falls = lambda dq: 900 - 1e4 * dq[5]  # noqa: E731 - cond falls along +joint 6
+    s, st = singularity_scale(jac, 900, np.eye(6)[5], p, falls)  # deeper than 2 x 400
+    assert st is Status.LEAVING_SINGULARITY and s == pytest.approx(0.1)
+    s, st = singularity_scale(jac, 900, -np.eye(6)[5], p, falls)  # toward: halted
+    assert st is Status.HALTED_AT_SINGULARITY and s == 0.0
+
+
+def test_a_halt_brakes_the_joints_to_rest(ur5e):
+    """Pushing into the UR5e's stretched elbow: once halted, the joints decelerate at the
+    acceleration limit instead of coasting along the singular direction."""
+    ctrl = QPController(ur5e)
+    q = ur5e.q_home.copy()
+    q[2] = 0.25  # elbow nearly straight, arm up
+    ctrl.reset(q)
+    halted_speeds = []
+    for _ in range(240):
+        r = ctrl.step(np.array([0, 0, 0.1, 0, 0.5, 0]), DT)
+        if r.status is Status.HALTED_AT_SINGULARITY:
+            halted_speeds.append(float(np.abs(r.qdot).max()))
+    assert halted_speeds, "never halted"
+    assert halted_speeds[-1] < 1e-6  # at rest
+    assert abs(ctrl.q[2]) > 1e-3 and r.cond < 1e4  # never through the elbow singularity
