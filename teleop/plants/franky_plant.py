@@ -24,6 +24,9 @@ try:
 except ImportError:  # the "robot" extra: a clear error at start()
     franky = None
 
+VELOCITY_HEADROOM = 0.9
+"""The controllers' joint velocity limit as a fraction of what franky accepts."""
+
 FCI_PORT = 1337
 """libfranka's TCP port on the robot (franky-sim listens on it too)."""
 
@@ -100,9 +103,13 @@ class FrankyPlant(Plant):
         # built-in limits are the Panda's (12.5 rad/s^2 on joint 4, above the FR3's 10).
         self.franky_robot.relative_dynamics_factor = self.dynamics_factor
         franky_max = np.asarray(self.franky_robot.joint_velocity_limit.max, float)
-        self.robot = self.robot.with_limits(franky_max, self.dynamics_factor)
+        # The filter allows franky's whole envelope; the controllers plan at 90 % of its
+        # velocity so the feedback term has room to pull a lagging arm back (measured on
+        # franky-sim: at the cap franky clipped it and the lag grew into a tracking fault).
+        envelope = self.robot.with_limits(franky_max, self.dynamics_factor)
         if self.filter is not None:
-            self.filter = LimitFilter(self.robot)
+            self.filter = LimitFilter(envelope)
+        self.robot = self.robot.with_limits(VELOCITY_HEADROOM * franky_max, self.dynamics_factor)
         self._read()
 
     def _read(self) -> None:
