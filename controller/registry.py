@@ -139,6 +139,34 @@ class RobotSpec:
         return 1e-2 if self.n_arm > 6 else 0.0
 
 
+def _franka_hand(actuator: str) -> GripperSpec:
+    """The Franka hand: two 0.04 m fingers, a 0-255 tendon actuator."""
+    return GripperSpec(
+        joints=("finger_joint1", "finger_joint2"),
+        actuator=actuator,
+        open=0.04,
+        closed=0.0,
+        ctrl_open=255.0,
+        ctrl_closed=0.0,
+        speed=0.1,
+    )
+
+
+def _franka_collisions(prefix: str) -> tuple[CollisionGroup, ...]:
+    """Links 4-7, hand and fingers vs the floor; the wrist vs links 0-3; the hand vs link 4."""
+    link = [f"{prefix}link{i}" for i in range(8)]
+    hand = ("hand", "left_finger", "right_finger")
+    return (
+        CollisionGroup(
+            (*link[4:], *hand), against_geoms=("floor",), min_distance=FLOOR_MIN_DISTANCE
+        ),
+        CollisionGroup(
+            (*link[6:], *hand), against_bodies=tuple(link[:4]), min_distance=SELF_MIN_DISTANCE
+        ),
+        CollisionGroup(hand, against_bodies=(link[4],), min_distance=SELF_MIN_DISTANCE),
+    )
+
+
 _PANDA_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
 _UR_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
 _SO_JOINTS = ("Rotation", "Pitch", "Elbow", "Wrist_Pitch", "Wrist_Roll")
@@ -160,32 +188,8 @@ ROBOTS: dict[str, RobotSpec] = {
         tcp_site="tcp",
         # Fingertip centre: 0.1034 m along the hand's z axis (Franka hand datasheet).
         tcp_add=TcpSite("hand", (0.0, 0.0, 0.1034)),
-        gripper=GripperSpec(
-            joints=("finger_joint1", "finger_joint2"),
-            actuator="actuator8",
-            open=0.04,
-            closed=0.0,
-            ctrl_open=255.0,
-            ctrl_closed=0.0,
-            speed=0.1,
-        ),
-        collision_groups=(
-            CollisionGroup(
-                ("link4", "link5", "link6", "link7", "hand", "left_finger", "right_finger"),
-                against_geoms=("floor",),
-                min_distance=FLOOR_MIN_DISTANCE,
-            ),
-            CollisionGroup(
-                ("link6", "link7", "hand", "left_finger", "right_finger"),
-                against_bodies=("link0", "link1", "link2", "link3"),
-                min_distance=SELF_MIN_DISTANCE,
-            ),
-            CollisionGroup(
-                ("hand", "left_finger", "right_finger"),
-                against_bodies=("link4",),
-                min_distance=SELF_MIN_DISTANCE,
-            ),
-        ),
+        gripper=_franka_hand("actuator8"),
+        collision_groups=_franka_collisions(""),
         collision_meshes_only=True,
         v_cartesian_max=(1.7, 2.5),
         singularity=SingularityParams(lower=80.0, hard_stop=400.0),
@@ -349,35 +353,8 @@ ROBOTS["fr3"] = RobotSpec(
     ),
     tcp_site="tcp",
     tcp_add=TcpSite("hand", (0.0, 0.0, 0.1034)),
-    gripper=GripperSpec(
-        joints=("finger_joint1", "finger_joint2"),
-        actuator="hand",
-        open=0.04,
-        closed=0.0,
-        ctrl_open=255.0,
-        ctrl_closed=0.0,
-        speed=0.1,
-    ),
-    collision_groups=(
-        CollisionGroup(
-            (
-                "fr3_link4",
-                "fr3_link5",
-                "fr3_link6",
-                "fr3_link7",
-                "hand",
-                "left_finger",
-                "right_finger",
-            ),
-            against_geoms=("floor",),
-            min_distance=FLOOR_MIN_DISTANCE,
-        ),
-        CollisionGroup(
-            ("fr3_link6", "fr3_link7", "hand", "left_finger", "right_finger"),
-            against_bodies=("fr3_link0", "fr3_link1", "fr3_link2", "fr3_link3"),
-            min_distance=SELF_MIN_DISTANCE,
-        ),
-    ),
+    gripper=_franka_hand("hand"),
+    collision_groups=_franka_collisions("fr3_"),
     collision_meshes_only=True,
     v_cartesian_max=(1.7, 2.5),
     singularity=SingularityParams(lower=80.0, hard_stop=400.0),

@@ -12,6 +12,8 @@ from controller.registry import ROBOTS
 from teleop.hud import hud_lines
 from teleop.session import SessionState
 
+from .test_singularities import push_and_circle
+
 DT = 1 / 60
 
 # Arm configurations measured singular (cond([jacp; jacr]) asserted in the tests).
@@ -38,19 +40,6 @@ SINGULAR = {
 CASES = [(robot, name) for robot, starts in SINGULAR.items() for name in starts]
 
 
-def pushes_and_rotations(n=60):
-    """6 s through the singularity: push out, roll, pitch, diagonal with yaw, sideways, in."""
-    twists = [
-        [0.15, 0, 0, 0, 0, 0],
-        [0, 0, 0, 0, 0.5, 0],
-        [0, 0, 0, 0.5, 0, 0],
-        [0.1, 0, 0.1, 0, 0, 0.5],
-        [0, 0.15, 0, 0, -0.5, 0],
-        [-0.15, 0, -0.1, 0, 0, 0],
-    ]
-    return [np.array(t, float) for t in twists for _ in range(n)]
-
-
 def run(ctrl, robot, start):
     q = robot.q_home.copy()
     q[robot.qpos_idx] = start
@@ -60,7 +49,7 @@ def run(ctrl, robot, start):
     worst = {"position": 0.0, "velocity": 0.0, "acceleration": 0.0}
     qdot_prev = np.zeros(robot.n_arm)
     finite = True
-    for twist in pushes_and_rotations():
+    for twist in push_and_circle():
         r = ctrl.step(twist, DT)
         qdot = r.qdot[robot.dof_idx]
         worst["position"] = max(worst["position"], -r.limit_margin)

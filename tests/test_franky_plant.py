@@ -72,15 +72,20 @@ def wait_for_motion(sim, timeout=30.0):
     raise AssertionError("the arm never moved")
 
 
+def start_circle(host, tmp_path):
+    """The app flying the circle on franky-sim at ``host``, in its own process."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "teleop", "--robot", "fr3", "--plant", "franky", "--host", host,
+         "--no-realtime", "--script", "circle", "--log", str(tmp_path / "s"),
+         "--plot", str(tmp_path / "s.png")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+
 def test_connection_lost_mid_session_stops_with_outputs(tmp_path):
     with FrankySim("127.0.0.12") as sim:
         time.sleep(0.2)
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "teleop", "--robot", "fr3", "--plant", "franky", "--host",
-             "127.0.0.12", "--no-realtime", "--script", "circle", "--log", str(tmp_path / "s"),
-             "--plot", str(tmp_path / "s.png")],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+        proc = start_circle("127.0.0.12", tmp_path)
         wait_for_motion(sim)
         sim.stop()
         _, err = proc.communicate(timeout=60)
@@ -92,12 +97,7 @@ def test_connection_lost_mid_session_stops_with_outputs(tmp_path):
 def test_sigterm_brings_the_arm_to_rest_before_exit(tmp_path):
     with FrankySim("127.0.0.13") as sim:
         time.sleep(0.2)
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "teleop", "--robot", "fr3", "--plant", "franky", "--host",
-             "127.0.0.13", "--no-realtime", "--script", "circle", "--log", str(tmp_path / "s"),
-             "--plot", str(tmp_path / "s.png")],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+        proc = start_circle("127.0.0.13", tmp_path)
         wait_for_motion(sim)  # in the circle: the arm is moving
         time.sleep(0.3)
         proc.send_signal(signal.SIGTERM)
