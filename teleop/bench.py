@@ -24,6 +24,7 @@ import warnings  # noqa: E402
 
 import mink  # noqa: E402
 import mujoco  # noqa: E402
+import mujoco_menagerie as mm  # noqa: E402
 import numpy as np  # noqa: E402
 import qpsolvers  # noqa: E402
 from scipy.linalg import lapack  # noqa: E402
@@ -33,6 +34,16 @@ from controller.arm_qp import ArmQPBuilder  # noqa: E402
 from controller.kinematics import jacobian_metrics  # noqa: E402
 from controller.qp_backends import make_backend  # noqa: E402
 from controller.registry import ROBOTS  # noqa: E402
+from tasks.rotations import quat_error  # noqa: E402
+
+try:  # optional: the dev extra
+    from pyinstrument import Profiler
+except ImportError:
+    Profiler = None
+try:
+    from threadpoolctl import threadpool_info
+except ImportError:
+    threadpool_info = None
 
 from .ab import build_parser as ab_parser  # noqa: E402
 from .ab import make_pair, run_one  # noqa: E402
@@ -183,8 +194,6 @@ def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None
 # -- scaling: one Panda vs two Pandas side by side (MjSpec) -----------------------------
 def dual_panda_model(n_arms: int) -> tuple[mujoco.MjModel, list[str], list[str]]:
     """``n_arms`` Pandas (1 or 2) 0.8 m apart, each with a ``tcp`` site; (model, sites, joints)."""
-    import mujoco_menagerie as mm
-
     spec = mm.get("franka_emika_panda").spec()
     spec.body("hand").add_site(name="tcp", pos=[0, 0, 0.1034])
     sites, joints = ["tcp"], [f"joint{i}" for i in range(1, 8)]
@@ -246,8 +255,6 @@ def bench_chain(n_arms: int, twists, solvers=("daqp", "osqp")) -> dict[str, np.n
             e[6 * k : 6 * k + 3] = targets[k][4:] - conf.data.site_xpos[sid]
             quat = np.empty(4)
             mujoco.mju_mat2Quat(quat, conf.data.site_xmat[sid])
-            from tasks.rotations import quat_error
-
             e[6 * k + 3 : 6 * k + 6] = quat_error(targets[k][:4], quat)
         _, y, _ = lapack.dposv(J @ J.T + lam2, e)
         jacobian_metrics(J)
@@ -331,9 +338,7 @@ def bench_ab_throughput(robot: Robot) -> dict[str, float]:
 
 def profile_qp(robot: Robot, twists) -> None:
     """Where a QP step's time goes (pyinstrument)."""
-    try:
-        from pyinstrument import Profiler
-    except ImportError:
+    if Profiler is None:
         print("  (pyinstrument not installed: pip install pyinstrument)")
         return
     ctrl = QPController(robot, solver="daqp")
@@ -359,13 +364,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robot", choices=sorted(ROBOTS), default="panda", help="the arm measured")
     args = p.parse_args(argv)
     warnings.filterwarnings("ignore")
-    try:
-        from threadpoolctl import threadpool_info
-
+    if threadpool_info is not None:
         blas = ", ".join(
             f"{i['internal_api']} {i['num_threads']} thread(s)" for i in threadpool_info()
         )
-    except ImportError:
+    else:
         blas = f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}"
     robot = load_robot(args.robot)
     twists = stream(robot)

@@ -7,6 +7,8 @@ Jacobian ``jacp``), coloured from green (cond < 50) to red (cond >= 500).
 
 from __future__ import annotations
 
+import threading
+
 import mujoco
 import numpy as np
 from mink import SE3
@@ -105,8 +107,6 @@ class TextOverlay:
     """
 
     def __init__(self, viewer, period: float = 0.1):
-        import threading
-
         self._viewer = viewer
         self._period = period
         self._latest: list | None = None

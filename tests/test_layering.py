@@ -54,3 +54,13 @@ def test_the_checker_sees_an_upward_import(tmp_path):
     bad.write_text("import os\n\ndef f():\n    from controller import robot\n")
     assert ("controller", False) in _imports(bad)
     assert ("os", True) in _imports(bad)
+
+
+def test_no_package_imports_our_own_packages_inside_functions():
+    late = []
+    for package in LAYERS:
+        for path in sorted((ROOT / package).rglob("*.py")):
+            for name, at_top in _imports(path):
+                if name in LAYERS and not at_top:
+                    late.append(f"{path.relative_to(ROOT)} imports {name} late")
+    assert late == []
