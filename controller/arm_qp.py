@@ -51,6 +51,7 @@ class ArmQPBuilder:
         self._velocity_bounds = np.full(n, np.inf)
         # Position limits folded into per-joint arrays: ub = g * upper - g * q, etc.
         self._g = np.zeros(n)
+        self._qsel = robot.qpos_sel
         self._g_upper = np.full(n, np.inf)
         self._g_lower = np.full(n, -np.inf)
         self.box_limits: list = []  # limits with their own box_bounds(configuration, dt)
@@ -85,7 +86,7 @@ class ArmQPBuilder:
         inside the position limits).
         """
         v = self._velocity_bounds * dt
-        gq = self._g * configuration.q[self.robot.qpos_idx]
+        gq = self._g * configuration.data.qpos[self._qsel]
         return np.maximum(-v, self._g_lower - gq), np.minimum(v, self._g_upper - gq)
 
     def bounds(self, configuration: mink.Configuration, dt: float) -> tuple[np.ndarray, np.ndarray]:

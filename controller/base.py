@@ -111,6 +111,8 @@ class Controller(abc.ABC):
         self._unavailable = np.zeros((0, 3))
         """World axes of the rotations the arm cannot make at this pose (fewer than 6 joints)."""
         self._inv_v_max = 1.0 / robot.v_max
+        self._underactuated = robot.n_arm < 6
+        self._a_cartesian_max = robot.spec.a_cartesian_max
         self._arm = robot.dof_sel
         self._scratch = None
         self.reset(robot.q_home)
@@ -119,7 +121,7 @@ class Controller(abc.ABC):
     @property
     def q(self) -> np.ndarray:
         """Current configuration (a copy), shape (nq,)."""
-        return self.configuration.q.copy()
+        return self.configuration.data.qpos.copy()
 
     @property
     def qdot_arm(self) -> np.ndarray:
@@ -255,11 +257,11 @@ class Controller(abc.ABC):
         twist, clipped = clip_twist(twist, *self._speed_limits())
         if twist_world is not None:
             self._last_twist = twist
-        if self.robot.spec.a_cartesian_max is not None:
+        if self._a_cartesian_max is not None:
             twist = self._ramp(twist, dt)
         jac, R_world_jac = self._step_jacobian()
         metrics = jacobian_metrics(jac)  # at the configuration the step starts from
-        if self.robot.n_arm < 6:
+        if self._underactuated:
             # Rotations this pose cannot make: dropped from the command and the backlog.
             jac_world = jac if R_world_jac is None else self.tcp_jacobian()
             self._unavailable = unavailable_rotation_axes(jac_world)
@@ -305,7 +307,7 @@ class Controller(abc.ABC):
 
     def _ramp(self, twist: np.ndarray, dt: float) -> np.ndarray:
         """The command, its change per step bounded by the robot's ``a_cartesian_max``."""
-        a_lin, a_ang = self.robot.spec.a_cartesian_max
+        a_lin, a_ang = self._a_cartesian_max
         change = twist - self._twist_ramped
         for part, a in ((slice(0, 3), a_lin), (slice(3, 6), a_ang)):
             norm = float(np.linalg.norm(change[part]))
@@ -398,7 +400,7 @@ class Controller(abc.ABC):
         metrics = jacobian_metrics(self._step_jacobian()[0])
         dt = min(float(dt), self.max_dt) if np.isfinite(dt) and dt > 0 else 1.0 / 60.0
         self._last_dt = dt
-        q = self.configuration.q.copy()
+        q = self.configuration.data.qpos.copy()
         remaining = q_goal[robot.qpos_idx] - q[robot.qpos_idx]
         v_cap = np.minimum(
             speed_fraction * robot.v_max, braking_speed(np.abs(remaining), robot.a_max, dt)
@@ -434,7 +436,7 @@ class Controller(abc.ABC):
         robot = self.robot
         self._qdot_prev = qdot[self._arm].copy()
         self._after_step(qdot)
-        q = self.configuration.q.copy()
+        q = self.configuration.data.qpos.copy()
         margins = robot.arm_limit_margin(q)
         min_margin = min(margins.tolist())
         limited: tuple[str, ...] = ()

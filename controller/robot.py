@@ -84,6 +84,14 @@ class Robot:
             arr.setflags(write=False)
         return dataclasses.replace(self, v_max=v, a_max=a)
 
+    @property
+    def qpos_sel(self) -> slice | np.ndarray:
+        """Selector of the arm qpos entries: a slice when contiguous (a view, no copy)."""
+        d = self.qpos_idx
+        if len(d) and np.array_equal(d, np.arange(d[0], d[0] + len(d))):
+            return slice(int(d[0]), int(d[0]) + len(d))
+        return d
+
     def arm_limit_margin(self, q: np.ndarray) -> np.ndarray:
         """Distance of each arm joint to its nearer limit [rad]; negative if violated."""
         q_arm = q[self.qpos_idx]
