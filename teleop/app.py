@@ -21,6 +21,7 @@ from loop_rate_limiters import RateLimiter
 
 from controller import DLSController, QPController, Robot, TeleopIKError, load_robot
 
+from .camera import workspace_camera
 from .cli_args import add_controller_options, mp4_path, positive
 from .devices import DEVICES, CommandSource, DeviceError, ScriptSource
 from .hud import TextOverlay, draw_markers, hud_lines
@@ -375,9 +376,7 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
                 robot.model, session.plant.data, show_left_ui=False, show_right_ui=False
             )
             with viewer.lock():
-                cam = viewer.cam
-                cam.lookat[:] = [0.35, 0.0, 0.45]
-                cam.distance, cam.azimuth, cam.elevation = 2.0, 145.0, -20.0
+                workspace_camera(robot, viewer.cam)
             reason = run_interactive(session, viewer, args.duration, args.rate)
     except KeyboardInterrupt:
         code, reason = 130, "ctrl-c"

@@ -15,6 +15,7 @@ from controller import Robot
 from controller.exceptions import TeleopIKError
 from controller.kinematics import tcp_jacobian
 
+from .camera import workspace_camera
 from .hud import draw_markers
 
 WIDTH, HEIGHT = 640, 480
@@ -22,16 +23,6 @@ WIDTH, HEIGHT = 640, 480
 
 class RecordingError(TeleopIKError):
     """The video could not be rendered or written."""
-
-
-def default_camera() -> mujoco.MjvCamera:
-    """A three-quarter view of the arm's workspace."""
-    cam = mujoco.MjvCamera()
-    cam.lookat[:] = [0.35, 0.0, 0.45]
-    cam.distance = 1.9
-    cam.azimuth = 145.0
-    cam.elevation = -20.0
-    return cam
 
 
 def _hud_text(arrays: dict[str, np.ndarray], i: int) -> str:
@@ -64,7 +55,7 @@ def record_video(
         raise RecordingError(
             f"cannot render offscreen ({exc}); set MUJOCO_GL=egl (or osmesa) on a headless machine"
         ) from None
-    cam = default_camera()
+    cam = workspace_camera(robot)
     writer = imageio.get_writer(
         path, fps=rate / stride, codec="libx264", quality=7, macro_block_size=16
     )
