@@ -151,7 +151,7 @@ def test_closing_the_window_writes_everything_and_exits_0(xdisplay, tmp_path):
     # Under Xvfb (no window manager) the viewer now and then misses a WM_DELETE_WINDOW
     # (seen in about 1 of 8 runs, more under load: its loop keeps running). Click "close"
     # again, as a user would.
-    for _ in range(8):
+    for _ in range(15):
         for window in app.xdo("search", "--name", "MuJoCo", check=False).split():
             _send_wm_delete(xdisplay, window)  # fresh ids: the viewer may replace its window
         try:
