@@ -234,7 +234,7 @@ def run_interactive(session: Session, viewer, duration: float | None, rate: floa
                         labels,
                         values,
                     ),
-                    (None, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, keys_text, None),
+                    (None, mujoco.mjtGridPos.mjGRID_BOTTOMRIGHT, keys_text, None),
                 ]
             )
             viewer.sync()
