@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import mink
+import mujoco
 import numpy as np
 
 from .arm import Arm
@@ -17,6 +18,9 @@ class ArmPostureTask(mink.PostureTask):
 
     def __init__(self, model, cost, gain: float = 1.0, lm_damping: float = 0.0):
         super().__init__(model, cost=cost, gain=gain, lm_damping=lm_damping)
+        # Hinge and slide joints only (every supported arm): q - q* is mj_differentiatePos.
+        scalar = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+        self._vector_space = model.nq == model.nv and all(t in scalar for t in model.jnt_type)
         jac = super().compute_jacobian(mink.Configuration(model))
         jac.setflags(write=False)
         self._jacobian = jac
@@ -35,6 +39,12 @@ class ArmPostureTask(mink.PostureTask):
             weighted = self.cost[:, None] * self._jacobian
             weighted.setflags(write=False)
             self._weighted_jacobian = weighted
+
+    def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
+        """``q - q*`` where every joint is a hinge or slide (mink's ``q (-) q*`` otherwise)."""
+        if self._vector_space and self.target_q is not None:
+            return configuration.data.qpos - self.target_q
+        return super().compute_error(configuration)
 
     def compute_qp_residual(
         self, configuration: mink.Configuration

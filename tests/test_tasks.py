@@ -1,6 +1,8 @@
 import mink
 import numpy as np
+import pytest
 
+from controller import load_robot
 from tasks import make_joint_limits, make_posture_task
 
 
@@ -28,3 +30,18 @@ def test_joint_limits_cover_the_arm_with_datasheet_velocities(panda):
     assert set(panda.dof_idx) <= set(config.indices)
     np.testing.assert_array_equal(velocity.indices, panda.dof_idx)
     np.testing.assert_allclose(velocity.limit, panda.v_max)
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5e"])
+def test_posture_error_fast_path_equals_minks(name):
+    """q - q* equals mink's mj_differentiatePos error on hinge/slide-only arms."""
+    robot = load_robot(name)
+    task = make_posture_task(robot)
+    assert task._vector_space
+    conf = mink.Configuration(robot.model)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        q = robot.q_home + rng.normal(0, 0.3, robot.model.nq)
+        conf.update(q)
+        reference = mink.PostureTask.compute_error(task, conf)
+        np.testing.assert_allclose(task.compute_error(conf), reference, atol=1e-12)
