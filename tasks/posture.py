@@ -19,8 +19,8 @@ class ArmPostureTask(mink.PostureTask):
     def __init__(self, model, cost, gain: float = 1.0, lm_damping: float = 0.0):
         super().__init__(model, cost=cost, gain=gain, lm_damping=lm_damping)
         # Hinge and slide joints only (every supported arm): q - q* is mj_differentiatePos.
-        scalar = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
-        self._vector_space = model.nq == model.nv and all(t in scalar for t in model.jnt_type)
+        scalar = {int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)}
+        self._vector_space = model.nq == model.nv and all(int(t) in scalar for t in model.jnt_type)
         jac = super().compute_jacobian(mink.Configuration(model))
         jac.setflags(write=False)
         self._jacobian = jac
