@@ -57,10 +57,7 @@ class Robot:
     @property
     def dof_sel(self) -> slice | np.ndarray:
         """Selector of the arm dofs: a slice when they are contiguous (a view, no copy)."""
-        d = self.dof_idx
-        if len(d) and np.array_equal(d, np.arange(d[0], d[0] + len(d))):
-            return slice(int(d[0]), int(d[0]) + len(d))
-        return d
+        return _selector(self.dof_idx)
 
     @property
     def n_arm(self) -> int:
@@ -87,15 +84,19 @@ class Robot:
     @property
     def qpos_sel(self) -> slice | np.ndarray:
         """Selector of the arm qpos entries: a slice when contiguous (a view, no copy)."""
-        d = self.qpos_idx
-        if len(d) and np.array_equal(d, np.arange(d[0], d[0] + len(d))):
-            return slice(int(d[0]), int(d[0]) + len(d))
-        return d
+        return _selector(self.qpos_idx)
 
     def arm_limit_margin(self, q: np.ndarray) -> np.ndarray:
         """Distance of each arm joint to its nearer limit [rad]; negative if violated."""
         q_arm = q[self.qpos_idx]
         return np.minimum(q_arm - self.q_min, self.q_max - q_arm)
+
+
+def _selector(idx: np.ndarray) -> slice | np.ndarray:
+    """``idx`` as a slice when it is a contiguous ascending range, else as is."""
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
 
 
 def site_names(model: mujoco.MjModel) -> list[str]:

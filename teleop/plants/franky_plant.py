@@ -121,11 +121,6 @@ class FrankyPlant(Plant):
         self.data.qvel[self.robot.dof_idx] = state.velocity
 
     @property
-    def measured_q(self) -> np.ndarray:
-        """The measured configuration (nq,): arm joints from the robot, fingers as commanded."""
-        return self.data.qpos.copy()
-
-    @property
     def measured_qdot_arm(self) -> np.ndarray:
         """The measured arm joint velocities [rad/s]."""
         return self.data.qvel[self.robot.dof_idx].copy()
