@@ -114,6 +114,7 @@ class Controller(abc.ABC):
         self._underactuated = robot.n_arm < 6
         self._a_cartesian_max = robot.spec.a_cartesian_max
         self._arm = robot.dof_sel
+        self._qsel = robot.qpos_sel
         self._scratch = None
         self.reset(robot.q_home)
 
@@ -437,8 +438,9 @@ class Controller(abc.ABC):
         self._qdot_prev = qdot[self._arm].copy()
         self._after_step(qdot)
         q = self.configuration.data.qpos.copy()
-        margins = robot.arm_limit_margin(q)
-        min_margin = min(margins.tolist())
+        q_arm = q[self._qsel]
+        margins = np.minimum(q_arm - robot.q_min, robot.q_max - q_arm)
+        min_margin = float(margins.min())
         limited: tuple[str, ...] = ()
         if min_margin < self.limit_tolerance:
             limited = tuple(

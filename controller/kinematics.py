@@ -7,6 +7,7 @@ convention of ``mujoco.mj_jacSite``).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import mujoco
@@ -28,11 +29,12 @@ class JacobianMetrics(NamedTuple):
 def jacobian_metrics(jac_world: np.ndarray) -> JacobianMetrics:
     """Compute cond(J), sigma_min and manipulability from one SVD of ``jac_world``."""
     _, sigma, _, info = lapack.dgesdd(jac_world, compute_uv=0)  # singular values only
-    if info != 0 or not np.isfinite(sigma).all():
+    values = sigma.tolist()  # a handful of floats: plain Python is faster than numpy here
+    if info != 0 or not all(math.isfinite(v) for v in values):
         return JacobianMetrics(float("inf"), 0.0, 0.0)
-    s_min = float(sigma[-1])
-    cond = float(sigma[0] / s_min) if s_min > 0.0 else float("inf")
-    return JacobianMetrics(cond, s_min, float(sigma.prod()))
+    s_min = values[-1]
+    cond = values[0] / s_min if s_min > 0.0 else float("inf")
+    return JacobianMetrics(cond, s_min, math.prod(values))
 
 
 def tcp_jacobian(

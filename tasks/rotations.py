@@ -20,13 +20,15 @@ def mat_to_quat(xmat: np.ndarray) -> np.ndarray:
 
 
 def quat_error(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
-    """Rotation vector [rad] of ``R_a R_b^T`` (world axes): ``log(R_a R_b^T)``."""
-    rel = np.empty(4)
-    mujoco.mju_mulQuat(rel, quat_a, np.array([quat_b[0], -quat_b[1], -quat_b[2], -quat_b[3]]))
-    if rel[0] < 0.0:
-        rel *= -1.0  # shortest rotation
+    """Rotation vector [rad] of ``R_a R_b^T`` (world axes): ``log(R_a R_b^T)``.
+
+    ``mju_subQuat`` gives the shortest rotation in ``b``'s frame (``q_b exp(w) = q_a``);
+    rotated by ``q_b`` it is the world-axes vector.
+    """
+    local = np.empty(3)
+    mujoco.mju_subQuat(local, quat_a, quat_b)
     w = np.empty(3)
-    mujoco.mju_quat2Vel(w, rel, 1.0)
+    mujoco.mju_rotVecQuat(w, local, quat_b)
     return w
 
 
