@@ -54,6 +54,7 @@ class ArmQPBuilder:
         self._qsel = robot.qpos_sel
         self._g_upper = np.full(n, np.inf)
         self._g_lower = np.full(n, -np.inf)
+        self._W: np.ndarray | None = None
         self.box_limits: list = []  # limits with their own box_bounds(configuration, dt)
         self.row_limits: list[mink.Limit] = []
         dof_to_arm = {int(d): i for i, d in enumerate(robot.dof_idx)}
@@ -107,15 +108,18 @@ class ArmQPBuilder:
     def build(self, configuration: mink.Configuration, dt: float) -> ArmQP:
         """The QP at the current configuration."""
         arm = self.arm
-        jacs, errs = [], []
+        if self._W is None:  # the stacked residual's shape is fixed: fill one buffer
+            rows = [task.compute_qp_residual(configuration)[1].shape[0] for task in self.tasks]
+            self._W = np.empty((sum(rows), self.robot.n_arm))
+            self._e = np.empty(sum(rows))
+            self._rows = np.cumsum([0, *rows])
+        W, e, r = self._W, self._e, self._rows
         mu = self.damping
-        for task in self.tasks:
+        for i, task in enumerate(self.tasks):
             wj, we, mu_i = task.compute_qp_residual(configuration)
-            jacs.append(wj[:, arm])
-            errs.append(we)
+            W[r[i] : r[i + 1]] = wj[:, arm]
+            e[r[i] : r[i + 1]] = we
             mu += mu_i
-        W = np.vstack(jacs) if len(jacs) > 1 else jacs[0]
-        e = np.concatenate(errs) if len(errs) > 1 else errs[0]
         H = W.T @ W
         H.flat[:: len(H) + 1] += mu
         c = -(e @ W)

@@ -312,5 +312,5 @@ class QPController(Controller):
         dq = self._dq.copy()
         # Final guard: the bounds themselves (exact solvers already satisfy them; OSQP
         # may leave tolerance-sized violations). lb <= ub always (see ArmQPBuilder).
-        dq[self._arm] = np.clip(x, qp.lb, qp.ub)
+        dq[self._arm] = np.minimum(np.maximum(x, qp.lb), qp.ub)  # np.clip is slow on 7 values
         return SolveOutput(dq, True)
