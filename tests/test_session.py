@@ -100,3 +100,23 @@ def test_homing_from_fast_motion_respects_acceleration_limits(panda):
         prev = qdot
     np.testing.assert_allclose(r.q[panda.qpos_idx], panda.q_home[panda.qpos_idx], atol=1e-9)
     assert r.status is Status.TRACKING
+
+
+def test_r_asks_the_plant_to_recover_and_nothing_else_does(panda):
+    from teleop.devices.keyboard import command_from_keys as keys
+    from teleop.plants import KinematicPlant
+
+    class CountingPlant(KinematicPlant):
+        recovered = 0
+
+        def recover(self):
+            self.recovered += 1
+
+    plant = CountingPlant(panda)
+    session = Session(panda, {"qp": QPController(panda)}, "qp", plant=plant)
+    for _ in range(5):
+        session.step(keys({"w"}))
+    assert plant.recovered == 0  # never silently
+    session.step(keys((), ["r"]))
+    assert plant.recovered == 1
+    assert "recover" in session.log.rows[-1]["actions"]
