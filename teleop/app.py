@@ -22,8 +22,9 @@ from loop_rate_limiters import RateLimiter
 from controller import DLSController, QPController, Robot, TeleopIKError, load_robot
 
 from .camera import workspace_camera
-from .cli_args import add_controller_options, mp4_path, positive
+from .cli_args import add_controller_options, bind_address, mp4_path, port_number, positive
 from .devices import DEVICES, CommandSource, DeviceError, ScriptSource
+from .devices.browser import BrowserControl, BrowserSource
 from .hud import TextOverlay, draw_markers, hud_lines
 from .keymap import bindings_text
 from .outputs import OutputError, check_writable
@@ -34,6 +35,7 @@ from .scripts import SCRIPTS, from_log
 from .session import Session
 from .session_log import load_log, with_suffix
 from .viewer_flags import ViewerFlags
+from .web import DEFAULT_BIND, AccessPolicy, WebServerError, WebView, run_web
 
 DEFAULT_PLOT = "figures/day3_jacobian_condition.png"
 
@@ -61,6 +63,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--headless",
         action="store_true",
         help="run the device loop in real time without the viewer (no display needed)",
+    )
+    p.add_argument(
+        "--web",
+        action="store_true",
+        help="fly the arm from a browser: serve the page on --bind:--port (no display needed)",
+    )
+    p.add_argument("--port", type=port_number, default=8080, help="--web: the port (8080)")
+    p.add_argument(
+        "--bind",
+        type=bind_address,
+        default=None,
+        help=f"--web: listen on this address instead of {DEFAULT_BIND} (the URL then carries "
+        "a random token that every request must present)",
     )
     add_controller_options(p)
     p.add_argument("--duration", type=positive, default=None, help="stop after this many seconds")
@@ -299,9 +314,13 @@ def _on_sigterm(signum, frame):
 
 
 def make_source(args: argparse.Namespace, robot: Robot) -> CommandSource:
-    """The command source the flags ask for (a script, or an interactive device)."""
+    """The command source the flags ask for (a script, the page, or an interactive device)."""
     if args.script:
+        if args.web:
+            raise TeleopIKError("--web is a device: drop --script (or --web)")
         return resolve_script(args.script, robot, args.rate)
+    if args.web:
+        return BrowserSource(BrowserControl())
     if not args.headless:
         check_display()
     return DEVICES[args.device]()
@@ -339,7 +358,22 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
     plant = make_plant(args, robot)
     source = make_source(args, robot)
     viewer = None
-    plant.start()
+    web = None
+    if isinstance(source, BrowserSource):  # bind before anything moves
+        web = WebView(
+            robot,
+            source.control,
+            args.bind or DEFAULT_BIND,
+            args.port,
+            AccessPolicy.for_bind(args.bind is not None),
+        )
+        web.start()
+    try:
+        plant.start()
+    except BaseException:
+        if web is not None:
+            web.stop()
+        raise
     robot = plant.robot  # a real arm's client may tighten the limits
     try:
         source.start()
@@ -362,11 +396,22 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
     except BaseException:
         plant.stop()
         source.stop()
+        if web is not None:
+            web.stop()
         raise
     code, reason = 0, "error"
     try:
         if args.script:
             reason = run_scripted(session, args.duration, args.inject_fault)
+        elif web is not None:
+            print(f"Teleop ready (browser): open {web.url}", flush=True)
+            if args.bind is None:
+                print(
+                    f"  from a laptop: ssh -N -L {web.gateway.port}:127.0.0.1:{web.gateway.port}"
+                    f" USER@THIS_HOST, then open http://localhost:{web.gateway.port}/",
+                    flush=True,
+                )
+            reason = run_web(session, web, args.duration, args.rate)
         elif args.headless:
             print(f"Teleop ready ({source.name}, headless).", flush=True)
             reason = run_headless(session, args.duration, args.rate)
@@ -395,6 +440,11 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
             print(f"teleop: error: stopping the {plant.mode} plant: {exc}", file=sys.stderr)
             code = code or 3
         source.stop()
+        if web is not None:
+            session.log.meta["browser"] = vars(source.control.stats) | {
+                "refused": web.gateway.refused
+            }
+            web.stop()
         if not write_outputs(session, paths, args.rate, reason) and code == 0:
             code = 1
         print(f"Session ended: {reason}", flush=True)
@@ -410,7 +460,7 @@ def main(argv: list[str] | None = None) -> int:
     except OutputError as exc:
         print(f"teleop: error: {exc}", file=sys.stderr)
         code = 2
-    except (DeviceError, PlantError) as exc:
+    except (DeviceError, PlantError, WebServerError) as exc:
         print(f"teleop: error: {exc}", file=sys.stderr)
         code = 2
     except TeleopIKError as exc:

@@ -9,6 +9,8 @@ import qpsolvers
 
 from controller.registry import ROBOTS
 
+from .web.access import BindAddressError, parse_bind
+
 
 def positive(text: str) -> float:
     """A finite number > 0."""
@@ -37,6 +39,25 @@ def rate(text: str) -> float:
     value = positive(text)
     if not 1.0 <= value <= 2000.0:
         raise argparse.ArgumentTypeError(f"rate must be within 1..2000 Hz, got {text!r}")
+    return value
+
+
+def bind_address(text: str) -> str:
+    """An IP address to listen on (see :func:`teleop.web.access.parse_bind`)."""
+    try:
+        return parse_bind(text)
+    except BindAddressError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def port_number(text: str) -> int:
+    """A TCP port, 1 to 65535 (0: any free port)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be within 0..65535, got {text!r}")
     return value
 
 

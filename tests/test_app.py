@@ -129,6 +129,9 @@ def test_record_writes_a_video(tmp_path):
         ["--duration", "-3"],
         ["--sim", "fast"],
         ["--record", "clip.avi"],
+        ["--web", "--port", "70000"],
+        ["--web", "--port", "http"],
+        ["--web", "--bind", "my-laptop"],
     ],
 )
 def test_invalid_cli_values_exit_2(args):
@@ -145,6 +148,12 @@ def test_unknown_script_and_bad_log_are_one_line_errors(tmp_path):
     bad.write_bytes(b"garbage")
     r = run_cli("--script", str(bad))
     assert r.returncode == 1 and "not a readable session log" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_web_and_script_together_is_a_one_line_error():
+    r = run_cli("--web", "--script", "day3")
+    assert r.returncode == 1 and "--web is a device" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
 
 

@@ -1,0 +1,304 @@
+"""``python -m teleop --web`` flown from a real browser (Debian chromium through Playwright).
+
+The app runs in its own process on loopback; the page is viser's client with our page
+script; the session log says what the arm did. Skipped with a reason only outside CI
+when chromium or Playwright is missing (CI installs both).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+
+import numpy as np
+import pytest
+from PIL import Image
+from websockets.exceptions import InvalidStatus
+from websockets.sync.client import connect
+
+from controller import Status
+from teleop.session_log import load_log
+
+playwright_api = pytest.importorskip("playwright.sync_api") if not os.environ.get("CI") else None
+if playwright_api is None:
+    import playwright.sync_api as playwright_api  # CI: a missing install must fail
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+if CHROMIUM is None:
+    if os.environ.get("CI"):
+        raise RuntimeError("CI must install Debian's chromium (apt-get install chromium)")
+    pytest.skip("chromium is not installed (apt-get install chromium)", allow_module_level=True)
+
+STOP_SPEED = 1e-3
+"""TCP speed counted as stopped [m/s]."""
+
+
+class WebApp:
+    """The app serving its page, and the log it writes when it ends."""
+
+    def __init__(self, tmp_path, *args: str):
+        self.log_path = tmp_path / "web.npz"
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "teleop", "--web", "--port", "0", "--duration", "60",
+             "--log", str(self.log_path), "--plot", str(tmp_path / "cond.png"), *args],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        line = self.proc.stdout.readline()
+        match = re.search(r"open (http://\S+)", line)
+        if match is None:
+            self.proc.kill()
+            raise AssertionError(f"no URL printed: {line!r} {self.proc.stderr.read()}")
+        self.url = match.group(1)
+        self.base = self.url.split("?")[0].rstrip("/")
+
+    def finish(self, timeout: float = 30.0):
+        """Wait for the app to end (the page's quit), else SIGTERM it; return
+        (exit code, output, log)."""
+        try:
+            out, err = self.proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.send_signal(signal.SIGTERM)
+            out, err = self.proc.communicate(timeout=timeout)
+        return self.proc.returncode, out + err, load_log(self.log_path)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with playwright_api.sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=CHROMIUM, headless=True)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def app(tmp_path, browser):
+    apps = []
+    PAGE_ERRORS.clear()
+
+    def start(*args):
+        apps.append(WebApp(tmp_path, *args))
+        return apps[-1]
+
+    yield start
+    for a in apps:
+        if a.proc.poll() is None:
+            a.proc.kill()
+            a.proc.wait()
+    for context in browser.contexts:  # every page of this test stops rendering
+        context.close()
+    assert PAGE_ERRORS == []
+
+
+PAGE_ERRORS: list[str] = []
+"""Uncaught errors in any test page's scripts (asserted empty after each test)."""
+SMALL = {"width": 640, "height": 400}
+"""Viewport of the pages not screenshotted (software WebGL costs CPU per pixel)."""
+LARGE = {"width": 1280, "height": 800}
+
+
+def open_page(browser, url, role="control", viewport=SMALL):
+    page = browser.new_page(viewport=viewport)
+    page.on("pageerror", lambda exc: PAGE_ERRORS.append(str(exc)))
+    page.goto(url)
+    page.wait_for_selector(f"#teleop-role[data-role={role}]", timeout=30_000)
+    return page
+
+
+def screenshot(page, path=None) -> bytes:
+    """A full-size screenshot; the page is kept small otherwise (software WebGL renders
+    a 1280x800 page at about 3 frames/s here, and key events wait for the frames)."""
+    page.set_viewport_size(LARGE)
+    time.sleep(1.5)
+    shot = page.screenshot(path=None if path is None else str(path))
+    page.set_viewport_size(SMALL)
+    time.sleep(0.5)
+    return shot
+
+
+def held_mask(log, key):
+    return np.array([key in h.split("+") for h in log.arrays["held"]])
+
+
+def tcp_speed(log):
+    a = log.arrays
+    return np.linalg.norm(np.gradient(a["tcp_pos"], a["t"], axis=0), axis=1)
+
+
+def stop_delay(log, t_release):
+    """Seconds from ``t_release`` until the TCP speed stays below STOP_SPEED."""
+    t, speed = log.arrays["t"], tcp_speed(log)
+    moving = np.flatnonzero((t >= t_release) & (speed > STOP_SPEED))
+    return 0.0 if len(moving) == 0 else float(t[moving[-1]] - t_release)
+
+
+def test_holding_w_moves_the_tcp_forward_and_release_stops_it(browser, app, tmp_path):
+    web = app()
+    page = open_page(browser, web.url)
+    before = screenshot(page)
+    for _ in range(10):  # the meshes may still be on their way
+        if dark_pixels(before) > 300:
+            break
+        before = screenshot(page)
+    page.keyboard.down("w")
+    time.sleep(2.0)
+    page.keyboard.up("w")
+    time.sleep(1.0)
+    after = screenshot(page, tmp_path / "page.png")
+    page.click("button[data-action=quit]")
+    code, out, log = web.finish()
+    assert code == 0 and "Session ended: quit (page)" in out
+    a = log.arrays
+    w = held_mask(log, "w")
+    i0, i1 = np.flatnonzero(w)[[0, -1]]
+    # Held about 2 s of wall time (software-rendering chromium delays key events a bit).
+    assert 1.4 <= a["wall"][i1] - a["wall"][i0] <= 2.4
+    dp = a["tcp_pos"][i1] - a["tcp_pos"][i0]
+    assert dp[0] > 0.15 and abs(dp[1]) < 0.02 and abs(dp[2]) < 0.02  # +x at 0.15 m/s
+    assert stop_delay(log, a["t"][i1]) < 0.3
+    assert log.meta["browser"]["messages"] > 20  # key events and the 50 ms heartbeat
+    # The camera did not take W: the view changed only where the arm moved.
+    assert_arm_drawn_and_moved(before, after)
+
+
+def gray(png: bytes) -> np.ndarray:
+    return np.asarray(Image.open(io.BytesIO(png)).convert("L"), float)
+
+
+def dark_pixels(png: bytes) -> int:
+    """Dark pixels in the scene (left of the panel, above the buttons): the Panda's
+    black joint caps; the floor and its grid lines are lighter."""
+    return int((gray(png)[150:700, 320:940] < 90).sum())
+
+
+def assert_arm_drawn_and_moved(before: bytes, after: bytes) -> None:
+    """Both screenshots show the arm, it moved between them, the camera did not."""
+    assert dark_pixels(before) > 300 and dark_pixels(after) > 300, "the arm is not drawn"
+    a, b = gray(before), gray(after)
+    scene_a, scene_b = a[150:700, 320:940], b[150:700, 320:940]
+    assert (np.abs(scene_a - scene_b) > 40).sum() > 500, "the arm did not move on the page"
+    corner_a, corner_b = a[700:790, 1000:1270], b[700:790, 1000:1270]
+    assert np.abs(corner_a - corner_b).mean() < 2.0, "the camera moved (W reached viser)"
+
+
+def test_two_keys_at_once_move_along_both_axes(browser, app):
+    web = app()
+    page = open_page(browser, web.url)
+    page.keyboard.down("w")
+    page.keyboard.down("q")
+    time.sleep(1.5)
+    page.keyboard.up("w")
+    page.keyboard.up("q")
+    time.sleep(0.5)
+    page.click("button[data-action=quit]")
+    _, _, log = web.finish()
+    both = held_mask(log, "w") & held_mask(log, "q")
+    i0, i1 = np.flatnonzero(both)[[0, -1]]
+    dp = log.arrays["tcp_pos"][i1] - log.arrays["tcp_pos"][i0]
+    assert dp[0] > 0.1 and dp[2] > 0.1
+    assert abs(dp[0] - dp[2]) < 0.3 * dp[0]  # the same speed on both axes
+
+
+def test_blurring_the_page_with_a_key_held_stops_the_arm(browser, app):
+    web = app()
+    page = open_page(browser, web.url)
+    page.keyboard.down("a")
+    time.sleep(1.0)
+    # The window loses focus while A is still down (no keyup ever arrives).
+    page.evaluate("window.dispatchEvent(new Event('blur'))")
+    time.sleep(1.0)
+    page.click("button[data-action=quit]")
+    _, _, log = web.finish()
+    a = held_mask(log, "a")
+    assert a.sum() > 30
+    t_blur = log.arrays["t"][np.flatnonzero(a)[-1]]
+    assert stop_delay(log, t_blur) < 0.3
+    assert log.meta["browser"]["releases"] >= 1
+
+
+def test_a_stalled_control_socket_brakes_within_the_timeout(app):
+    """A client that stops sending (socket open, no heartbeat): not fresh after 0.15 s,
+    then the controller's 0.1 s timeout brakes."""
+    web = app()
+    ws_url = web.base.replace("http://", "ws://") + "/teleop/control"
+    with connect(ws_url, open_timeout=10) as ws:
+        ws.send(json.dumps({"type": "claim", "seq": 0}))
+        for seq in range(1, 40):  # 2 s of W with a 50 ms heartbeat
+            ws.send(json.dumps({"type": "keys", "seq": seq, "held": ["w"]}))
+            time.sleep(0.05)
+        t_silent = time.monotonic()
+        time.sleep(1.5)  # stalled: open, silent
+        ws.send(json.dumps({"type": "action", "seq": 100, "name": "quit"}))
+    _, _, log = web.finish()
+    a = log.arrays
+    wall0 = log.meta["wall0_monotonic"]
+    fresh = a["fresh"] > 0.5
+    last_fresh_w = np.flatnonzero(fresh & held_mask(log, "w"))[-1]
+    assert abs((wall0 + a["wall"][last_fresh_w]) - t_silent) < 0.3
+    assert stop_delay(log, a["t"][last_fresh_w]) < 0.15 + 0.1 + 0.3
+    assert not fresh[last_fresh_w + 15 : last_fresh_w + 60].any()  # 0.25-1 s later
+    assert Status.COMMAND_TIMEOUT.value in set(a["status"][last_fresh_w : last_fresh_w + 30])
+
+
+def test_a_second_page_watches_and_cannot_command(browser, app):
+    web = app()
+    first = open_page(browser, web.url, "control")
+    second = open_page(browser, web.url, "watch")
+    second.keyboard.down("w")
+    time.sleep(1.0)
+    second.keyboard.up("w")
+    second.click("button[data-action=home]")
+    assert second.locator("#teleop-role").get_attribute("data-role") == "watch"
+    first.close()  # the controller leaves: the watcher may take control
+    second.wait_for_selector("#teleop-role[data-role=free]", timeout=10_000)
+    second.click("#teleop-claim")
+    second.wait_for_selector("#teleop-role[data-role=control]", timeout=10_000)
+    second.keyboard.down("s")
+    time.sleep(0.7)
+    second.keyboard.up("s")
+    second.click("button[data-action=quit]")
+    _, _, log = web.finish()
+    assert not held_mask(log, "w").any()  # the watcher's W never reached the session
+    assert log.meta["browser"]["from_watchers"] > 0
+    s = held_mask(log, "s")
+    i0, i1 = np.flatnonzero(s)[[0, -1]]
+    assert log.arrays["tcp_pos"][i1, 0] - log.arrays["tcp_pos"][i0, 0] < -0.05
+
+
+def test_an_explicit_bind_needs_the_token(browser, app):
+    web = app("--bind", "127.0.0.2")
+    assert "?token=" in web.url and web.url.startswith("http://127.0.0.2:")
+    for url in (web.base + "/", web.base + "/?token=wrong"):
+        with pytest.raises(urllib.error.HTTPError) as err:
+            urllib.request.urlopen(url, timeout=5)
+        assert err.value.code == 403
+    with pytest.raises(InvalidStatus, match="403"):
+        connect(web.base.replace("http://", "ws://") + "/teleop/control", open_timeout=5)
+    page = open_page(browser, web.url)  # the token URL works, its websockets by cookie
+    page.click("button[data-action=quit]")
+    code, _, log = web.finish()
+    assert code == 0 and log.meta["browser"]["refused"] >= 3
+
+
+def test_a_taken_port_is_a_one_line_error(app, tmp_path):
+    web = app()
+    port = web.base.rsplit(":", 1)[1]
+    proc = subprocess.run(
+        [sys.executable, "-m", "teleop", "--web", "--port", port, "--log", str(tmp_path / "b"),
+         "--plot", str(tmp_path / "b.png")],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "pick another --port" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    web.proc.send_signal(signal.SIGTERM)  # the first server still ends with its outputs
+    code, out, log = web.finish()
+    assert code == 143 and "Session ended: sigterm" in out and len(log.arrays["t"]) > 10
