@@ -7,11 +7,16 @@
 - ``day3_dls_condition.png`` / ``day3_qp_condition.png``: the Day 3 lab's figure from
   the scripted ``day3`` session, plain DLS (the lab) and the QP;
 - ``switch_condition.png``: one session, the stretch under the QP, then switched live
-  to DLS (key C) and the stretch again.
+  to DLS (key C) and the stretch again;
+- ``web_page.png``: the browser page (``python -m teleop.web.screenshot``; needs
+  chromium and Playwright, skipped with a message without them).
 """
 
 from __future__ import annotations
 
+import importlib.util
+import shutil
+import subprocess
 import sys
 import tempfile
 
@@ -32,6 +37,11 @@ def main(argv: list[str] | None = None) -> int:
         ):
             print(f"\n$ python -m teleop {' '.join(args)}")
             code |= app.main([*args, "--log", f"{tmp}/session"])
+    if shutil.which("chromium") and importlib.util.find_spec("playwright"):
+        print("\n$ python -m teleop.web.screenshot")
+        code |= subprocess.call([sys.executable, "-m", "teleop.web.screenshot"])
+    else:
+        print("\nskipped figures/web_page.png: needs chromium and playwright (see README)")
     return code
 
 
