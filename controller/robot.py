@@ -6,6 +6,7 @@ import dataclasses
 import importlib.resources
 import importlib.util
 import pathlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
@@ -148,13 +149,19 @@ def _load_packaged(spec: RobotSpec) -> mujoco.MjSpec:
     return mjspec
 
 
-def load_robot(name: str = "panda", site: str | None = None) -> Robot:
+def load_robot(
+    name: str = "panda",
+    site: str | None = None,
+    edit: Callable[[mujoco.MjSpec, RobotSpec], None] | None = None,
+) -> Robot:
     """Load a supported robot's Menagerie scene and prepare it for differential IK.
 
     Args:
         name: Robot name, a key of :data:`controller.registry.ROBOTS`.
         site: End-effector site; defaults to the entry's TCP (added with MjSpec where
             the model has none, e.g. the Panda's 0.1034 m along the hand's z axis).
+        edit: Adds to the scene before it is compiled (a task's table, objects and
+            cameras), given the MjSpec and the registry entry.
 
     Raises:
         UnknownRobotError: If ``name`` is not supported.
@@ -170,6 +177,8 @@ def load_robot(name: str = "panda", site: str | None = None) -> Robot:
         mjspec.body(spec.tcp_add.body).add_site(
             name=spec.tcp_site, pos=list(spec.tcp_add.pos), size=[0.005] * 3
         )
+    if edit is not None:
+        edit(mjspec, spec)
     model = mjspec.compile()
 
     site = spec.tcp_site if site is None else site

@@ -43,6 +43,8 @@ def hud_lines(state: SessionState, r: StepResult, solver: str) -> tuple[str, str
         ("gripper", "closed" if state.gripper_closed else "open"),
         ("status", status),
     ]
+    if state.task_status:
+        rows.append(("episode", state.task_status))
     for axis in r.unavailable_axes:
         rows.append(("unavailable", "rotation about " + " ".join(f"{c:+.2f}" for c in axis)))
     return "\n".join(k for k, _ in rows), "\n".join(v for _, v in rows)

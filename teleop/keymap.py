@@ -36,6 +36,9 @@ class Action(str, Enum):
     FASTER = "faster"
     SLOWER = "slower"
     RECOVER = "recover"
+    EPISODE_SUCCESS = "episode_success"
+    EPISODE_FAILURE = "episode_failure"
+    EPISODE_DISCARD = "episode_discard"
     QUIT = "quit"
 
 
@@ -50,6 +53,9 @@ ACTION_KEYS: dict[str, Action] = {
     "+": Action.FASTER,
     "-": Action.SLOWER,
     "r": Action.RECOVER,
+    "enter": Action.EPISODE_SUCCESS,
+    "backspace": Action.EPISODE_FAILURE,
+    "delete": Action.EPISODE_DISCARD,
     "esc": Action.QUIT,
 }
 
@@ -67,6 +73,9 @@ BINDINGS = (
     ("F", "command frame world <-> tool"),
     ("Space / P", "pause"),
     ("R", "recover a real arm from a fault"),
+    ("Enter", "end the episode: success (--scene)"),
+    ("Backspace", "end the episode: failure"),
+    ("Delete", "discard the episode"),
     ("Esc", "quit (writes plot and log)"),
 )
 

@@ -10,12 +10,14 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
 
 from controller import Controller, Robot, Status, StepResult
 
 from .devices.base import CommandSource, DeviceCommand
 from .devices.script import ScriptSource
+from .episodes import OUTCOMES, Episodes
 from .keymap import Action, Speeds
 from .plants import KinematicPlant, Plant, TrackingFault
 from .session_log import SessionLog
@@ -34,6 +36,8 @@ class SessionState:
     device_status: str = "ok"
     """The command source's status ("ok", "device lost")."""
     quit_requested: bool = False
+    task_status: str = ""
+    """The episode row of the HUD (empty without a scene)."""
     switches: list[tuple[float, str]] = field(default_factory=list)
     """(time [s], controller switched to)."""
 
@@ -52,6 +56,7 @@ class Session:
         speeds: Speeds | None = None,
         meta: dict | None = None,
         q_start: np.ndarray | None = None,
+        episodes: Episodes | None = None,
     ):
         self.robot = robot
         self.controllers = controllers
@@ -88,6 +93,30 @@ class Session:
         self._q_reached = q_start.copy()
         """The reference the plant should have reached by now: the previous tick's (the
         command sent this tick moves the arm during the next interval)."""
+        self.episodes = episodes
+        self._log_state = self.plant.mode == "physics"
+        if episodes is not None:
+            self._new_episode()
+
+    def _new_episode(self) -> None:
+        """Arm home at rest, gripper open, the scene's objects drawn anew."""
+        robot, s = self.robot, self.state
+        q = robot.q_home.copy()
+        self.plant.reset(q)
+        self.plant.gripper_qpos = robot.gripper_open
+        draw = self.episodes.scene.reset(self.plant.model, self.plant.data, self.episodes.rng)
+        for ctrl in self.controllers.values():
+            ctrl.reset(q)
+        self._q_reached = q.copy()
+        s.gripper_closed = s.homing = False
+        self.episodes.begin(len(self.log), draw)
+        s.task_status = self.episodes.status_text()
+
+    def close(self) -> None:
+        """The session ends: record any running episode and put the episodes in the meta."""
+        if self.episodes is not None:
+            self.episodes.close(len(self.log))
+            self.log.meta.update(self.episodes.meta())
 
     @property
     def controller(self) -> Controller:
@@ -121,6 +150,9 @@ class Session:
             s.quit_requested = True
         elif action is Action.RECOVER:
             self.plant.recover()
+        elif action in OUTCOMES and self.episodes is not None:
+            self.episodes.end(len(self.log), action)
+            self._new_episode()
 
     def command_twist(self, cmd: DeviceCommand) -> np.ndarray:
         """World twist [m/s, rad/s] for a device command at the current scale and frame."""
@@ -166,6 +198,11 @@ class Session:
         else:
             r = ctrl.step(twist if cmd.fresh else None, self.dt)
         self.plant.apply(r.q, r.qdot, self.dt, s.gripper_closed)
+        if self.episodes is not None:
+            self.episodes.success_now = self.episodes.scene.success(
+                self.plant.model, self.plant.data, s.gripper_closed
+            )
+            s.task_status = self.episodes.status_text()
         self._log(r, cmd, twist)
         self._check_tracking(r)
         self.t += self.dt
@@ -223,5 +260,21 @@ class Session:
                 "status": r.status.value,
                 "speed_scale": s.speed_scale,
                 "frame": s.frame,
+                "gripper_closed": float(s.gripper_closed),
+                **self._scene_fields(),
             }
         )
+
+    def _scene_fields(self) -> dict:
+        """The full physics state of a simulated plant, and the episode columns."""
+        fields = {}
+        if self._log_state:
+            model, data = self.plant.model, self.plant.data
+            spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+            state = np.empty(mujoco.mj_stateSize(model, spec))
+            mujoco.mj_getState(model, data, state, spec)
+            fields["state"] = state
+        if self.episodes is not None:
+            fields["episode"] = float(self.episodes.current.index)
+            fields["success"] = float(self.episodes.success_now)
+        return fields

@@ -16,7 +16,13 @@ the input had stalled); ``twist_applied`` (N,6); ``q`` (N,nq); ``qdot`` (N,nv);
 ``status``; ``speed_scale``; ``frame`` ("world" or "tool"); since version 2 also
 ``raw`` (N,k) the command source's own axes and buttons, named by ``meta["raw_names"]``
 (``meta["device"]`` names the device), and ``device_status`` ("ok", "device lost").
-Version 1 logs (no device fields) still load and replay.
+Version 1 logs (no device fields) still load and replay. Optional fields (present
+when the session had them): ``gripper_closed`` (1 while the gripper is commanded
+closed); ``state`` (N, k) the full MuJoCo physics state (``mj_getState`` with
+``mjSTATE_FULLPHYSICS``: time, qpos, qvel, act, ...) of a simulated plant, enough to
+re-render any tick exactly; ``episode`` (index of the episode the tick belongs to,
+with ``meta["episodes"]`` giving each one's ticks and outcome) and ``success`` (1 while
+the scene's success test holds).
 """
 
 from __future__ import annotations
@@ -60,6 +66,8 @@ FLOAT_FIELDS = {
     "speed_scale": (),
 }
 JOINT_FIELDS = ("q", "qdot", "q_plant")
+OPTIONAL_FIELDS = ("gripper_closed", "state", "episode", "success")
+"""Numeric fields logged only by sessions that have them (see the module docstring)."""
 
 
 def with_suffix(path: str | pathlib.Path) -> pathlib.Path:
@@ -92,8 +100,12 @@ class SessionLog:
         for name in JOINT_FIELDS:
             out[name] = np.array([r[name] for r in self.rows], dtype=float)
         width = len(self.meta.get("raw_names", ()))
-        out["raw"] = np.array([r["raw"] for r in self.rows], dtype=float).reshape(-1, width)
+        raw = np.array([r["raw"] for r in self.rows], dtype=float)
+        out["raw"] = raw.reshape(-1, width) if width else np.zeros((len(self), 0))
         out["device_status"] = np.array([r["device_status"] for r in self.rows], dtype=str)
+        for name in OPTIONAL_FIELDS:
+            if self.rows and name in self.rows[0]:
+                out[name] = np.array([r[name] for r in self.rows], dtype=float)
         return out
 
     def save(self, path: str | pathlib.Path) -> pathlib.Path:
@@ -160,7 +172,7 @@ def load_log(path: str | pathlib.Path, robot: str | None = None) -> LoadedLog:
     n = len(data["t"])
     if n == 0:
         raise SessionLogError(f"{path} holds no ticks")
-    for name in required:
+    for name in (*required, *(f for f in OPTIONAL_FIELDS if f in data)):
         arr = data[name]
         if len(arr) != n:
             raise SessionLogError(f"{path}: field {name!r} has {len(arr)} rows, expected {n}")

@@ -7,14 +7,18 @@
   const KEYS = {
     arrowup: "up", arrowdown: "down", arrowleft: "left", arrowright: "right",
     " ": "space", escape: "esc", "=": "=", "+": "+", "-": "-",
+    enter: "enter", backspace: "backspace", delete: "delete",
   };
   const TOKENS = new Set([
     "w", "s", "a", "d", "q", "e", "up", "down", "left", "right", "z", "x",
     "g", "h", "c", "f", "space", "p", "=", "+", "-", "r", "esc",
+    "enter", "backspace", "delete",
   ]);
   const ACTIONS = [
     ["home", "Home (H)"], ["gripper", "Gripper (G)"], ["switch_controller", "QP / DLS (C)"],
-    ["switch_frame", "Frame (F)"], ["pause", "Pause (Space)"], ["quit", "Quit"],
+    ["switch_frame", "Frame (F)"], ["pause", "Pause (Space)"],
+    ["episode_success", "Episode: success (Enter)"], ["episode_failure", "failure (Bksp)"],
+    ["episode_discard", "discard (Del)"], ["quit", "Quit"],
   ];
   const held = new Set();
   let pressed = [];
