@@ -22,15 +22,25 @@ from loop_rate_limiters import RateLimiter
 from controller import DLSController, QPController, Robot, TeleopIKError, load_robot
 
 from .camera import workspace_camera
-from .cli_args import add_controller_options, bind_address, mp4_path, port_number, positive
+from .cli_args import (
+    add_controller_options,
+    bind_address,
+    mp4_path,
+    port_number,
+    positive,
+    positive_int,
+)
 from .devices import DEVICES, CommandSource, DeviceError, ScriptSource
 from .devices.browser import BrowserControl, BrowserSource
+from .devices.pick_demo import PickDemoSource
+from .episodes import Episodes
 from .hud import TextOverlay, draw_markers, hud_lines
 from .keymap import bindings_text
 from .outputs import OutputError, check_writable
 from .plants import PLANTS, FrankyPlant, Plant, PlantError
 from .plot import plot_condition, summary_lines
 from .record import record_video
+from .scenes import SCENES, PickCube, Scene
 from .scripts import SCRIPTS, from_log
 from .session import Session
 from .session_log import load_log, with_suffix
@@ -76,6 +86,21 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help=f"--web: listen on this address instead of {DEFAULT_BIND} (the URL then carries "
         "a random token that every request must present)",
+    )
+    p.add_argument(
+        "--scene",
+        choices=sorted(SCENES),
+        default=None,
+        help="a task scene for demonstrations (needs --sim physics): episodes end with "
+        "Enter (success), Backspace (failure), Delete (discard)",
+    )
+    p.add_argument("--task", default=None, help="--scene: the task's words in the dataset")
+    p.add_argument("--seed", type=int, default=0, help="--scene: seed of the object poses (0)")
+    p.add_argument(
+        "--episodes",
+        type=positive_int,
+        default=3,
+        help="--script pick: how many scripted pick-and-place episodes (3)",
     )
     add_controller_options(p)
     p.add_argument("--duration", type=positive, default=None, help="stop after this many seconds")
@@ -146,8 +171,16 @@ def make_controllers(robot: Robot, args: argparse.Namespace) -> dict:
     }
 
 
-def resolve_script(spec: str, robot: Robot, rate: float) -> ScriptSource:
-    """A named script, or a session log to replay (its device and raw axes carried through)."""
+def resolve_script(
+    spec: str, robot: Robot, rate: float, scene: Scene | None = None, episodes: int = 3
+) -> CommandSource:
+    """A named script, the scripted pick (``pick``, in a scene), or a session log to
+    replay (its device and raw axes carried through).
+    """
+    if spec == "pick":
+        if not isinstance(scene, PickCube):
+            raise TeleopIKError("--script pick flies --scene pick_cube: add --scene pick_cube")
+        return PickDemoSource(scene.params, rate, episodes)
     if spec in SCRIPTS:
         return ScriptSource(SCRIPTS[spec](rate))
     path = pathlib.Path(spec)
@@ -191,6 +224,8 @@ def run_scripted(session: Session, duration: float | None, fault_after: int | No
         session.tick()
         if session.state.quit_requested:
             return "quit"
+        if source.finished:
+            return "script end"
         if limiter is not None:
             limiter.sleep()
     return "script end" if n == len(source) else "duration"
@@ -313,17 +348,32 @@ def _on_sigterm(signum, frame):
     raise SessionTerminated
 
 
-def make_source(args: argparse.Namespace, robot: Robot) -> CommandSource:
+def make_source(
+    args: argparse.Namespace, robot: Robot, scene: Scene | None = None
+) -> CommandSource:
     """The command source the flags ask for (a script, the page, or an interactive device)."""
     if args.script:
         if args.web:
             raise TeleopIKError("--web is a device: drop --script (or --web)")
-        return resolve_script(args.script, robot, args.rate)
+        return resolve_script(args.script, robot, args.rate, scene, args.episodes)
     if args.web:
         return BrowserSource(BrowserControl())
     if not args.headless:
         check_display()
     return DEVICES[args.device]()
+
+
+def scene_observer(session: Session, scene: PickCube):
+    """What the scripted pick sees each tick: the measured TCP pose and the cube's pose."""
+    robot, plant = session.robot, session.plant
+
+    def observe():
+        data = plant.data
+        p_cube, yaw = scene.cube_pose(plant.model, data)
+        R_world_tcp = data.site_xmat[robot.tcp_site_id].reshape(3, 3).copy()
+        return data.site_xpos[robot.tcp_site_id].copy(), R_world_tcp, p_cube, yaw
+
+    return observe
 
 
 def make_plant(args: argparse.Namespace, robot: Robot) -> Plant:
@@ -351,12 +401,17 @@ def make_plant(args: argparse.Namespace, robot: Robot) -> Plant:
 def run(args: argparse.Namespace) -> tuple[int, object]:
     """Run a session; return (exit code, viewer or None)."""
     signal.signal(signal.SIGTERM, _on_sigterm)  # before anything slow: no signal is lost
-    robot = load_robot(args.robot)
+    scene = None
+    if args.scene:
+        if (args.plant or args.sim) != "physics":
+            raise TeleopIKError(f"--scene {args.scene} runs in physics: add --sim physics")
+        scene = SCENES[args.scene]()
+    robot = load_robot(args.robot, edit=None if scene is None else scene.edit)
     paths = output_paths(args)
     for what, path in paths.items():
         check_writable(path, what)
     plant = make_plant(args, robot)
-    source = make_source(args, robot)
+    source = make_source(args, robot, scene)
     viewer = None
     web = None
     if isinstance(source, BrowserSource):  # bind before anything moves
@@ -392,7 +447,12 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
                 "lm_damping": args.lm_damping,
                 "script": args.script,
             },
+            episodes=None
+            if scene is None
+            else Episodes(scene, args.task or scene.task, seed=args.seed),
         )
+        if isinstance(source, PickDemoSource):
+            source.observe = scene_observer(session, scene)
     except BaseException:
         plant.stop()
         source.stop()
@@ -440,6 +500,7 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
             print(f"teleop: error: stopping the {plant.mode} plant: {exc}", file=sys.stderr)
             code = code or 3
         source.stop()
+        session.close()
         if web is not None:
             session.log.meta["browser"] = vars(source.control.stats) | {
                 "refused": web.gateway.refused

@@ -42,6 +42,17 @@ def rate(text: str) -> float:
     return value
 
 
+def positive_int(text: str) -> int:
+    """An integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
 def bind_address(text: str) -> str:
     """An IP address to listen on (see :func:`teleop.web.access.parse_bind`)."""
     try:
