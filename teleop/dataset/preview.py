@@ -1,0 +1,78 @@
+"""``python -m teleop.dataset.preview DATASET``: a picture of an episode's camera frames.
+
+Decodes each camera's video with PyAV (as a trainer would read it) and lays out
+``--frames`` evenly spaced frames of episode ``--episode``, one row per camera, into
+``figures/dataset_frames.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+import av
+import matplotlib.pyplot as plt
+import numpy as np
+import pyarrow.parquet as pq
+
+DEFAULT_OUT = "figures/dataset_frames.png"
+
+
+def episode_frames(root: pathlib.Path, key: str, lo: int, hi: int, picks: np.ndarray):
+    """Frames ``picks`` (dataset indices in [lo, hi)) of a camera's video."""
+    path = root / f"videos/{key}/chunk-000/file-000.mp4"
+    wanted = set(int(i) for i in picks)
+    frames = {}
+    with av.open(str(path)) as container:
+        for n, frame in enumerate(container.decode(video=0)):
+            if n in wanted:
+                frames[n] = frame.to_ndarray(format="rgb24")
+            if n >= hi:
+                break
+    return [frames[int(i)] for i in picks]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write the picture; 2 with one line on stderr if the dataset cannot be read."""
+    p = argparse.ArgumentParser(prog="python -m teleop.dataset.preview", description=__doc__)
+    p.add_argument("dataset")
+    p.add_argument("--episode", type=int, default=0)
+    p.add_argument("--frames", type=int, default=6)
+    p.add_argument("--out", default=DEFAULT_OUT)
+    args = p.parse_args(argv)
+    root = pathlib.Path(args.dataset)
+    try:
+        info = json.loads((root / "meta/info.json").read_text())
+        episodes = pq.read_table(root / "meta/episodes/chunk-000/file-000.parquet").to_pydict()
+        lo = episodes["dataset_from_index"][args.episode]
+        hi = episodes["dataset_to_index"][args.episode]
+    except (OSError, ValueError, KeyError, IndexError) as exc:
+        print(f"preview: error: cannot read {root} episode {args.episode}: {exc}", file=sys.stderr)
+        return 2
+    keys = [k for k, f in info["features"].items() if f["dtype"] == "video"]
+    picks = np.linspace(lo, hi - 1, args.frames).round().astype(int)
+    fig, axes = plt.subplots(len(keys), args.frames, figsize=(2.2 * args.frames, 2.4 * len(keys)))
+    axes = np.atleast_2d(axes)
+    for row, key in enumerate(keys):
+        for col, image in enumerate(episode_frames(root, key, lo, hi, picks)):
+            ax = axes[row, col]
+            ax.imshow(image)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if row == 0:
+                ax.set_title(f"t = {(picks[col] - lo) / info['fps']:.1f} s", fontsize=9)
+            if col == 0:
+                ax.set_ylabel(key.removeprefix("observation.images."), fontsize=10)
+    task = pq.read_table(root / "meta/tasks.parquet").column("task")[0].as_py()
+    fig.suptitle(f"{root.name}, episode {args.episode}: {task!r} ({info['fps']} fps)", fontsize=10)
+    fig.tight_layout()
+    pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=100)
+    print(f"Wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
