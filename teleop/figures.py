@@ -8,6 +8,9 @@
   the scripted ``day3`` session, plain DLS (the lab) and the QP;
 - ``switch_condition.png``: one session, the stretch under the QP, then switched live
   to DLS (key C) and the stretch again;
+- ``dataset_frames.png`` and ``dataset_info.json``: three scripted pick-and-place
+  episodes (``--scene pick_cube --script pick``) exported as a LeRobot v3.0 dataset,
+  frames of both cameras decoded from its videos, and its ``meta/info.json``;
 - ``web_page.png``: the browser page (``python -m teleop.web.screenshot``; needs
   chromium and Playwright, skipped with a message without them).
 """
@@ -20,7 +23,20 @@ import subprocess
 import sys
 import tempfile
 
-from . import ab, app
+from . import ab, app, export
+from .dataset import preview
+
+
+def dataset_figure(out: str, tmp: str) -> int:
+    """Record three scripted picks, export them, draw the frames, keep info.json."""
+    demo = ["--scene", "pick_cube", "--sim", "physics", "--script", "pick", "--episodes", "3"]
+    print(f"\n$ python -m teleop {' '.join(demo)}")
+    code = app.main([*demo, "--log", f"{tmp}/pick", "--plot", f"{tmp}/pick.png"])
+    print("\n$ python -m teleop.export ... --out pick_demo")
+    code |= export.main([f"{tmp}/pick.npz", "--out", f"{tmp}/pick_demo"])
+    code |= preview.main([f"{tmp}/pick_demo", "--out", f"{out}/dataset_frames.png"])
+    shutil.copy(f"{tmp}/pick_demo/meta/info.json", f"{out}/dataset_info.json")
+    return code
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -37,6 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         ):
             print(f"\n$ python -m teleop {' '.join(args)}")
             code |= app.main([*args, "--log", f"{tmp}/session"])
+        code |= dataset_figure(out, tmp)
     if shutil.which("chromium") and importlib.util.find_spec("playwright"):
         print("\n$ python -m teleop.web.screenshot")
         code |= subprocess.call([sys.executable, "-m", "teleop.web.screenshot"])
