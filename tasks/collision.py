@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import mink
 import mujoco
 import numpy as np
+from mink.limits.collision_avoidance_limit import compute_contact_normal_jacobian
 
 from .acceleration_limit import braking_speed
 from .arm import Arm
@@ -73,6 +74,8 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     margin_slack: float = 0.0
     """How much of the minimum distance [m] the approach may use this step (0 normally;
     the controller raises it only when the limits conflict, never to the full margin)."""
+    active_pairs: np.ndarray = np.zeros(0, dtype=int)
+    """Indices into ``geom_id_pairs`` of the rows the last call returned."""
     _geoms: np.ndarray | None = None
     _xpos_prev: np.ndarray | None = None
     """Last step's geom positions and radius-scaled orientations (n, 12)."""
@@ -115,45 +118,41 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     def compute_qp_inequalities(
         self, configuration: mink.Configuration, dt: float
     ) -> mink.Constraint:
-        """Rows ``G dq <= h`` with ``h`` in [m] of normal displacement (inactive if no
-        pair is within detection range: mink's own broadphase decides).
+        """Rows ``G dq <= h``, one per pair within detection range, ``h`` in [m] of
+        normal displacement (no rows, an inactive constraint, if no pair is in range).
+
+        mink's rows, built only for the pairs its broadphase keeps and mj_geomDistance
+        finds in range: the same ``G`` row (the contact normal Jacobian, signed) and the
+        distance it measured, instead of a row for every pair with ``h = inf`` for the
+        pairs out of range.
         """
         self._update_detection_distance(configuration, dt)
-        if len(self._broadphase_survivors(configuration.data)) == 0:
+        model, data = self.model, configuration.data
+        distmax = self.collision_detection_distance
+        fromto, normal, jac1, jac2 = self._fromto, self._normal, self._jac1, self._jac2
+        rows, distances, pairs = [], [], []
+        for idx in self._broadphase_survivors(data):
+            geom1, geom2 = self.geom_id_pairs[idx]
+            dist = mujoco.mj_geomDistance(model, data, geom1, geom2, distmax, fromto)
+            if abs(dist - distmax) < 1e-12:
+                continue  # out of range
+            row = compute_contact_normal_jacobian(
+                model, data, geom1, geom2, fromto, normal, jac1, jac2
+            )
+            rows.append(-row if dist >= 0 else row)
+            distances.append(dist)
+            pairs.append(idx)
+        self.active_pairs = np.array(pairs, dtype=int)
+        if not rows:
             self.min_distance = float("inf")
             return mink.Constraint()
-        G, h = super().compute_qp_inequalities(configuration, dt)
-        finite = np.isfinite(h)
-        if not finite.any():
-            self.min_distance = float("inf")
-            return mink.Constraint(G=G, h=h)
-        rows = np.flatnonzero(finite)
-        gap = (h[finite] - self.bound_relaxation) * dt / self.gain  # d - d_min [m]
-        inside = gap <= 0.0  # mink clamps the bound inside the margin: measure those pairs
-        if inside.any():
-            gap[inside] = self._true_distances(configuration, rows[inside]) - (
-                self.minimum_distance_from_collisions
-            )
-        self.min_distance = float(gap.min()) + self.minimum_distance_from_collisions
-        gap = gap + self.margin_slack
+        dist = np.array(distances)
+        self.min_distance = float(dist.min())
+        gap = dist - self.minimum_distance_from_collisions + self.margin_slack
         braking = braking_speed(gap, self.braking_deceleration, dt) * dt
-        h = h.copy()
         # Inside the (possibly slackened) margin: no further approach (mink's rule).
-        h[rows] = np.maximum(np.minimum(self.gain * gap, braking), 0.0) + self.bound_relaxation
-        return mink.Constraint(G=G, h=h)
-
-    def _true_distances(self, configuration: mink.Configuration, rows: np.ndarray) -> np.ndarray:
-        """Signed distances [m] of the pairs behind ``rows`` (mj_geomDistance)."""
-        fromto = np.empty(6)
-        distmax = self.collision_detection_distance
-        return np.array(
-            [
-                mujoco.mj_geomDistance(
-                    self.model, configuration.data, *self.geom_id_pairs[i], distmax, fromto
-                )
-                for i in rows
-            ]
-        )
+        h = np.maximum(np.minimum(self.gain * gap, braking), 0.0) + self.bound_relaxation
+        return mink.Constraint(G=np.array(rows), h=h)
 
 
 def _collision_geoms(model, bodies: tuple[str, ...], meshes_only: bool) -> list[int]:

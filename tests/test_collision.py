@@ -73,8 +73,11 @@ def test_limit_works_in_displacement_units(panda):
     G, h = floor_limit.compute_qp_inequalities(conf, DT)
     finite = np.isfinite(h_raw)
     assert finite.any(), "no pair in range"
-    np.testing.assert_array_equal(G, G_raw)
-    gap = h_raw[finite] * DT / floor_limit.gain  # d - d_min [m]
-    assert np.all(h[finite] <= floor_limit.gain * gap + 1e-12)
-    assert np.all(h[finite] >= 0.0)
+    # Our rows are mink's finite rows (the pairs in range), nothing else.
+    pairs = floor_limit.active_pairs
+    assert sorted(pairs) == list(np.flatnonzero(finite))
+    np.testing.assert_array_equal(G, G_raw[pairs])
+    gap = h_raw[pairs] * DT / floor_limit.gain  # d - d_min [m]
+    assert np.all(h <= floor_limit.gain * gap + 1e-12)
+    assert np.all(h >= 0.0)
     assert floor_limit.min_distance == pytest.approx(gap.min() + FLOOR_MIN_DISTANCE)
