@@ -66,18 +66,23 @@ class Robot:
         return len(self.arm_joints)
 
     def with_limits(
-        self, v_max: np.ndarray | None = None, acceleration_factor: float = 1.0
+        self,
+        v_max: np.ndarray | None = None,
+        acceleration_factor: float = 1.0,
+        a_max: np.ndarray | None = None,
     ) -> Robot:
         """The same robot with tighter limits: joint velocities [rad/s] capped at
-        ``v_max`` (e.g. a client's own), accelerations scaled by ``acceleration_factor``
-        in (0, 1] (like franky's relative dynamics factor).
+        ``v_max`` and accelerations [rad/s^2] at ``a_max`` (e.g. a client's own), then
+        the accelerations scaled by ``acceleration_factor`` in (0, 1] (like franky's
+        relative dynamics factor).
         """
         if not 0.0 < acceleration_factor <= 1.0:
             raise InvalidParameterError(
                 f"acceleration factor must be in (0, 1], got {acceleration_factor}"
             )
         v = self.v_max if v_max is None else np.minimum(self.v_max, np.asarray(v_max, float))
-        a = self.a_max * acceleration_factor
+        a = self.a_max if a_max is None else np.minimum(self.a_max, np.asarray(a_max, float))
+        a = a * acceleration_factor
         for arr in (v, a):
             arr.setflags(write=False)
         return dataclasses.replace(self, v_max=v, a_max=a)

@@ -17,7 +17,6 @@ import time
 
 import mujoco
 import mujoco.viewer
-from loop_rate_limiters import RateLimiter
 
 from controller import DLSController, QPController, Robot, TeleopIKError, load_robot
 
@@ -37,6 +36,7 @@ from .episodes import Episodes
 from .hud import TextOverlay, draw_markers, hud_lines
 from .keymap import bindings_text
 from .outputs import OutputError, check_writable
+from .pacing import pacer
 from .plants import PLANTS, FrankyPlant, Plant, PlantError
 from .plot import plot_condition, summary_lines
 from .record import record_video
@@ -217,7 +217,7 @@ def run_scripted(session: Session, duration: float | None, fault_after: int | No
     source = session.source
     n = len(source) if duration is None else min(len(source), round(duration / session.dt))
     real = session.plant.is_real
-    limiter = RateLimiter(frequency=1.0 / session.dt, warn=False) if real else None
+    limiter = pacer(session.plant, 1.0 / session.dt) if real else None
     for i in range(n):
         if fault_after is not None and i >= fault_after:
             raise RuntimeError(f"injected fault after {fault_after} ticks (--inject-fault)")
@@ -233,7 +233,7 @@ def run_scripted(session: Session, duration: float | None, fault_after: int | No
 
 def run_headless(session: Session, duration: float | None, rate: float) -> str:
     """A device in real time at ``rate`` Hz without a viewer; return the end reason."""
-    limiter = RateLimiter(frequency=rate, warn=False)
+    limiter = pacer(session.plant, rate)
     t_end = None if duration is None else time.monotonic() + duration
     while t_end is None or time.monotonic() < t_end:
         session.tick()
@@ -245,7 +245,7 @@ def run_headless(session: Session, duration: float | None, rate: float) -> str:
 
 def run_interactive(session: Session, viewer, duration: float | None, rate: float) -> str:
     """The device loop at ``rate`` Hz in the passive viewer; return the end reason."""
-    limiter = RateLimiter(frequency=rate, warn=False)
+    limiter = pacer(session.plant, rate)
     flags = ViewerFlags.capture(viewer)
     session.log.meta["viewer_flags_start"] = flags.as_list()
     robot = session.robot

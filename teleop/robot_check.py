@@ -151,9 +151,10 @@ def run_check(
 ) -> CheckResult:
     """Run the scripted session on franky-sim and check what the simulator recorded.
 
-    franky-sim on a loaded 2-core machine runs at about 80 % of real time, so the arm
-    lags a real-time reference more than a robot would: the check allows 0.1 rad
-    (the app's default for a real arm is 0.05 rad).
+    The session ticks on franky-sim's clock (about 88 % of real time here), but its
+    joint servo still follows a halt from 1.5 rad/s about 40 ms late, 0.05 rad on joint
+    4 in the stretch: the check allows 0.1 rad (the app's default for a real arm is
+    0.05 rad, with 0.1 s of lag allowed).
     """
     robot = load_robot("fr3")
     with tempfile.TemporaryDirectory() as tmp:

@@ -8,6 +8,7 @@ steps the active controller, drives the plant and logs the row.
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import mujoco
@@ -90,9 +91,11 @@ class Session:
                 ctrl.set_posture_target(q_start)
         self.max_deviation = 0.0
         """Largest measured-vs-reference arm joint deviation so far [rad]."""
-        self._q_reached = q_start.copy()
-        """The reference the plant should have reached by now: the previous tick's (the
-        command sent this tick moves the arm during the next interval)."""
+        lag_ticks = 1 + int(np.ceil(self.plant.tracking_lag / self.dt - 1e-9))
+        self._recent: deque[np.ndarray] = deque([q_start[robot.qpos_idx].copy()], lag_ticks)
+        """The references the plant may be at by now: the previous tick's (the command
+        sent this tick moves the arm during the next interval) and those of the plant's
+        allowed lag before it."""
         self.episodes = episodes
         self._log_state = self.plant.mode == "physics"
         if episodes is not None:
@@ -107,7 +110,8 @@ class Session:
         draw = self.episodes.scene.reset(self.plant.model, self.plant.data, self.episodes.rng)
         for ctrl in self.controllers.values():
             ctrl.reset(q)
-        self._q_reached = q.copy()
+        self._recent.clear()
+        self._recent.append(q[robot.qpos_idx].copy())
         s.gripper_closed = s.homing = False
         self.episodes.begin(len(self.log), draw)
         s.task_status = self.episodes.status_text()
@@ -210,20 +214,30 @@ class Session:
         return r
 
     def _check_tracking(self, r: StepResult) -> None:
-        """Closed loop on the measured state: a TrackingFault past the plant's threshold."""
+        """Closed loop on the measured state: a TrackingFault past the plant's threshold.
+
+        The measured joints are compared with the recent references (the previous tick's
+        and those within the plant's ``tracking_lag``), and the nearest counts: an arm
+        that follows the reference path late passes, one that leaves it does not.
+        """
         threshold = self.plant.tracking_threshold
         if threshold is None:
             return
-        idx = self.robot.qpos_idx
-        deviation = np.abs(self.plant.measured_q[idx] - self._q_reached[idx])
-        self._q_reached = r.q.copy()
+        measured = self.plant.measured_q[self.robot.qpos_idx]
+        deviations = np.abs(np.asarray(self._recent) - measured)
+        nearest = int(deviations.max(axis=1).argmin())
+        deviation = deviations[nearest]
+        self._recent.append(r.q[self.robot.qpos_idx].copy())
         worst = float(deviation.max())
         self.max_deviation = max(self.max_deviation, worst)
         if worst > threshold:
             joint = self.robot.arm_joints[int(deviation.argmax())]
+            lag = self.plant.tracking_lag
             raise TrackingFault(
                 f"tracking fault: {joint} is {worst:.3f} rad from the commanded reference "
-                f"(threshold {threshold:g} rad); the arm was stopped"
+                f"(threshold {threshold:g} rad"
+                + (f", allowed lag {lag:g} s" if lag else "")
+                + "); the arm was stopped"
             )
 
     def _log(self, r: StepResult, cmd: DeviceCommand, twist: np.ndarray) -> None:

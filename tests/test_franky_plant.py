@@ -63,6 +63,19 @@ def test_qp_session_on_franky_sim_tracks_and_stays_in_the_limits(circle_check):
     assert sent.ok, sent.lines()
 
 
+def test_the_full_robot_check_runs_without_a_fault(tmp_path):
+    """Circle, the stretch into the singularity, joint 7 into its limit, a stalled input:
+    no reflex, no tracking fault (0.1 rad on franky-sim, whose servo follows a halt ~40 ms
+    late), inside the position and position-dependent velocity limits. Its peak
+    acceleration is reported, not asserted: franky-sim's joint 7 servo chatters at its
+    12 Nm torque limit (0.97-1.03 a_max seen on single 1 ms samples)."""
+    result = run_check(host="127.0.0.15", out=tmp_path)
+    assert result.exit_code == 0 and result.end_reason == "script end", result.end_reason
+    assert result.limits.position_margin > 0.05 and result.limits.velocity_margin > 0.05
+    assert result.limits.jerk_ratio < 1.0
+    assert result.tracking_rms_mm < 15.0
+
+
 def wait_for_motion(sim, timeout=30.0):
     """Until franky-sim's arm moves (the app takes a while to start on a loaded machine)."""
     t_end = time.monotonic() + timeout

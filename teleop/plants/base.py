@@ -43,6 +43,9 @@ class Plant(abc.ABC):
     tracking_threshold: float | None = None
     """Largest measured-vs-reference joint deviation [rad] before a TrackingFault; None:
     not checked (the simulations follow their reference by construction)."""
+    tracking_lag: float = 0.0
+    """How late [s] the measured state may follow the reference path before its distance
+    from it counts (a real arm's pipeline latency); 0: against the previous tick only."""
     is_real: bool = False
     """True for hardware (and its network twins): the session starts from the measured
     state and brings the arm to rest before it exits."""
@@ -84,6 +87,10 @@ class Plant(abc.ABC):
         step = gripper.speed * dt
         self.gripper_qpos += float(np.clip(goal - self.gripper_qpos, -step, step))
         return self.gripper_qpos
+
+    def clock(self) -> float | None:
+        """The plant's own time [s] (a real arm's clock), or None: the wall clock paces."""
+        return None
 
     def recover(self) -> None:
         """Clear a robot fault (only ever on the user's request)."""

@@ -27,6 +27,15 @@ except ImportError:  # the "robot" extra: a clear error at start()
 VELOCITY_HEADROOM = 0.9
 """The controllers' joint velocity limit as a fraction of what franky accepts."""
 
+FRANKY_DYNAMICS_HEADROOM = 1.6
+"""franky's relative dynamics factor over the controllers' (at most 1): franky's
+smoothing must be able to accelerate harder than the controllers plan, or it cannot
+catch up a lagging arm (measured on franky-sim with the same bound on both: the arm
+overran a halt by 0.1 rad and tripped the tracking fault). franky's own acceleration
+and jerk limits are first set to the arm's published ones (franky's built-in table is
+the Panda's: 20 rad/s^2 on joint 7, above the FR3's 10), so the headroom never takes
+franky past them."""
+
 FCI_PORT = 1337
 """libfranka's TCP port on the robot (franky-sim listens on it too)."""
 
@@ -37,6 +46,9 @@ class FrankyPlant(Plant):
     mode = "franky"
     is_real = True
     tracking_threshold = 0.05
+    tracking_lag = 0.1
+    """franky's velocity motions (Ruckig) and the arm's servo follow a change of the
+    commanded velocity about 40-100 ms late (measured on franky-sim in a stretch halt)."""
 
     def __init__(
         self,
@@ -101,15 +113,24 @@ class FrankyPlant(Plant):
         # franky's own joint velocity limits (the controllers are built on plant.robot).
         # franky's own motions (its smoothing, the final stop) at the same fraction: its
         # built-in limits are the Panda's (12.5 rad/s^2 on joint 4, above the FR3's 10).
-        self.franky_robot.relative_dynamics_factor = self.dynamics_factor
-        franky_max = np.asarray(self.franky_robot.joint_velocity_limit.max, float)
+        fr = self.franky_robot
+        spec = self.robot.spec
+        a_arm = np.minimum(np.asarray(fr.joint_acceleration_limit.max, float), spec.a_max)
+        fr.joint_acceleration_limit.set(a_arm.tolist())
+        fr.joint_jerk_limit.set(
+            np.minimum(np.asarray(fr.joint_jerk_limit.max, float), spec.j_max).tolist()
+        )
+        fr.relative_dynamics_factor = min(1.0, FRANKY_DYNAMICS_HEADROOM * self.dynamics_factor)
+        franky_max = np.asarray(fr.joint_velocity_limit.max, float)
         # The filter allows franky's whole envelope; the controllers plan at 90 % of its
         # velocity so the feedback term has room to pull a lagging arm back (measured on
         # franky-sim: at the cap franky clipped it and the lag grew into a tracking fault).
-        envelope = self.robot.with_limits(franky_max, self.dynamics_factor)
+        envelope = self.robot.with_limits(franky_max, self.dynamics_factor, a_arm)
         if self.filter is not None:
             self.filter = LimitFilter(envelope)
-        self.robot = self.robot.with_limits(VELOCITY_HEADROOM * franky_max, self.dynamics_factor)
+        self.robot = self.robot.with_limits(
+            VELOCITY_HEADROOM * franky_max, self.dynamics_factor, a_arm
+        )
         self._read()
 
     def _read(self) -> None:
@@ -153,6 +174,15 @@ class FrankyPlant(Plant):
             self.gripper.move_async(width, 0.05)
         self._read()
         self.data.qpos[self.robot.gripper_qpos_idx] = self.gripper_qpos
+
+    def clock(self) -> float | None:
+        """The robot's time [s] from libfranka's state (franky-sim's simulated time)."""
+        if self.franky_robot is None:
+            return None
+        try:
+            return float(self.franky_robot.state.time.to_sec())
+        except Exception as exc:
+            raise PlantConnectionError(f"lost the connection to {self.host}: {exc}") from None
 
     def recover(self) -> None:
         """``recover_from_errors`` (the user asked for it)."""

@@ -8,11 +8,11 @@ import socket
 import time
 
 import viser
-from loop_rate_limiters import RateLimiter
 
 from controller import Robot, StepResult
 
 from ..devices.browser import BrowserControl
+from ..pacing import pacer
 from ..session import Session
 from .access import AccessPolicy
 from .gateway import Gateway
@@ -89,7 +89,7 @@ class WebView:
 
 def run_web(session: Session, view: WebView, duration: float | None, rate: float) -> str:
     """The browser as the device, in real time at ``rate`` Hz; return the end reason."""
-    limiter = RateLimiter(frequency=rate, warn=False)
+    limiter = pacer(session.plant, rate)
     t_end = None if duration is None else time.monotonic() + duration
     while t_end is None or time.monotonic() < t_end:
         r = session.tick()
