@@ -48,8 +48,19 @@ def _start_xvfb():
     for number in range(90, 110):
         if pathlib.Path(f"/tmp/.X{number}-lock").exists():
             continue
+        # -noreset: by default Xvfb resets when its last client leaves, and a client
+        # connecting meanwhile (the next test's pynput listener) is dropped.
         proc = subprocess.Popen(
-            ["Xvfb", f":{number}", "-screen", "0", "1280x800x24", "+extension", "RECORD"],
+            [
+                "Xvfb",
+                f":{number}",
+                "-screen",
+                "0",
+                "1280x800x24",
+                "+extension",
+                "RECORD",
+                "-noreset",
+            ],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )

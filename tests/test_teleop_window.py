@@ -1,6 +1,7 @@
 """End to end in a real window: Xvfb, the passive viewer, pynput, keys from xdotool."""
 
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -43,10 +44,17 @@ class App:
         line = ""
         deadline = time.monotonic() + 60
         while "Teleop ready" not in line:
-            line = self.proc.stdout.readline()
-            if not line and self.proc.poll() is not None:
-                pytest.fail(f"teleop exited early: {self.proc.stderr.read()}")
-            assert time.monotonic() < deadline, "teleop did not start"
+            # Never block past the deadline on a silent app (a stuck start must fail).
+            ready, _, _ = select.select([self.proc.stdout], [], [], 1.0)
+            if ready:
+                line = self.proc.stdout.readline()
+                if not line and self.proc.poll() is not None:
+                    pytest.fail(f"teleop exited early: {self.proc.stderr.read()}")
+            if time.monotonic() > deadline:
+                self.proc.kill()
+                pytest.fail(
+                    f"teleop did not start within 60 s: {self.proc.communicate()[1][-2000:]}"
+                )
         out = self.xdo("search", "--sync", "--name", "MuJoCo")
         self.windows = out.split()  # GLFW may report more than one window id
         self.window = self.windows[-1]

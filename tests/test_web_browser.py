@@ -11,6 +11,7 @@ import io
 import json
 import os
 import re
+import select
 import shutil
 import signal
 import subprocess
@@ -52,7 +53,8 @@ class WebApp:
              "--log", str(self.log_path), "--plot", str(tmp_path / "cond.png"), *args],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
-        line = self.proc.stdout.readline()
+        ready, _, _ = select.select([self.proc.stdout], [], [], 60.0)  # never block forever
+        line = self.proc.stdout.readline() if ready else ""
         match = re.search(r"open (http://\S+)", line)
         if match is None:
             self.proc.kill()

@@ -8,11 +8,29 @@ without a display raises (an optional back end probed at start, not a cycle).
 from __future__ import annotations
 
 import threading
+import time
 from typing import Any
 
 from ..keymap import MOTION_KEYS, actions_from_keys, twist_from_keys
 from .base import FULL_SPEED, CommandSource, DeviceCommand
 from .errors import DeviceError
+
+START_TIMEOUT = 5.0
+"""Longest wait for pynput's listener to become ready [s]."""
+START_ATTEMPTS = 2
+
+
+def _wait_ready(listener: Any, timeout: float) -> bool:
+    """True once the listener is ready; False if its thread died or ``timeout`` passed
+    (pynput's own ``wait`` blocks forever when the listener thread dies first).
+    """
+    ready = threading.Event()
+    threading.Thread(target=lambda: (listener.wait(), ready.set()), daemon=True).start()
+    deadline = time.monotonic() + timeout
+    while not ready.wait(0.05):
+        if not listener.is_alive() or time.monotonic() > deadline:
+            return False
+    return True
 
 
 class KeyboardUnavailableError(DeviceError):
@@ -77,12 +95,20 @@ class KeyboardInput:
                 "an X display (or Xvfb with +extension RECORD), on macOS allow the terminal in "
                 "Settings > Privacy > Accessibility, or run headless: python -m teleop --script day3"
             ) from None
-        listener = keyboard.Listener(on_press=self.on_press, on_release=self.on_release)
-        listener.start()
-        try:
-            listener.wait()
-        except Exception as exc:
-            raise KeyboardUnavailableError(f"pynput listener failed to start: {exc}") from None
+        # The listener thread can die before it is ready (seen once under Xvfb in CI):
+        # then pynput's wait() never returns. Wait with a deadline, and try again once.
+        for _ in range(START_ATTEMPTS):
+            listener = keyboard.Listener(on_press=self.on_press, on_release=self.on_release)
+            listener.start()
+            if _wait_ready(listener, START_TIMEOUT):
+                break
+            listener.stop()
+        else:
+            raise KeyboardUnavailableError(
+                f"pynput's keyboard listener did not start within {START_TIMEOUT:g} s "
+                f"({START_ATTEMPTS} tries): check the X display (Xvfb needs +extension "
+                "RECORD), or run headless: python -m teleop --script day3"
+            )
         if getattr(listener, "IS_TRUSTED", True) is False:
             raise KeyboardUnavailableError(
                 "pynput is not trusted to read keys: allow this terminal in Settings > Privacy "
