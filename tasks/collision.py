@@ -53,6 +53,59 @@ SPEED_CAP_DISTANCE = 0.10
 """Closer than this [m] the step status says "near collision"."""
 
 
+class GeomMotion:
+    """Upper bounds on how fast geoms moved over the last step [m/s].
+
+    Per geom: its centre's displacement plus its bounding radius times the angle it
+    turned, with a 2x margin; a limit takes the largest over its own geoms. Computed once
+    per configuration for the union of the limits' geoms (a second limit, or a re-solve
+    within the step, reuses it).
+    """
+
+    def __init__(self, model: mujoco.MjModel, geoms: np.ndarray):
+        self.geoms = np.asarray(geoms, dtype=int)
+        # |R - R'|_F = 2 sqrt(2) sin(angle / 2): scaled so a row holds r * angle.
+        self._rot_scale = (model.geom_rbound[self.geoms] / np.sqrt(2.0))[:, None]
+        self._state = np.empty((len(self.geoms), 12))
+        self._change = np.empty_like(self._state)
+        self._prev: np.ndarray | None = None
+        """Last step's geom positions and radius-scaled orientations (n, 12)."""
+        self._q_prev = b""
+        """The configuration the estimate is for (its bytes: a cheap exact comparison)."""
+        self._squared = np.zeros(len(self.geoms))
+        """Per geom: the squared change of its row over the last step."""
+
+    def reset(self) -> None:
+        """Forget the previous positions (after a jump in configuration)."""
+        self._prev = None
+        self._q_prev = b""
+
+    def index(self, geoms: np.ndarray) -> np.ndarray:
+        """Rows of ``geoms`` in this estimate."""
+        return np.searchsorted(self.geoms, geoms)
+
+    def speed(self, configuration: mink.Configuration, dt: float, rows: np.ndarray) -> float:
+        """The bound over ``rows`` for the step that led to ``configuration`` [m/s]."""
+        if configuration.q.tobytes() != self._q_prev:
+            self._update(configuration)
+        # sqrt(a^2 + b^2) >= (a + b) / sqrt(2): the sqrt(2) keeps it an upper bound.
+        return 2.0 * np.sqrt(2.0 * float(self._squared[rows].max())) / dt
+
+    def _update(self, configuration: mink.Configuration) -> None:
+        data, state = configuration.data, self._state
+        np.take(data.geom_xpos, self.geoms, axis=0, out=state[:, :3])
+        np.multiply(data.geom_xmat[self.geoms], self._rot_scale, out=state[:, 3:])
+        if self._prev is not None:
+            change = np.subtract(state, self._prev, out=self._change)
+            np.multiply(change, change, out=change)
+            change.sum(axis=1, out=self._squared)
+            self._prev[:] = state
+        else:
+            self._prev = state.copy()
+            self._squared[:] = 0.0
+        self._q_prev = configuration.q.tobytes()
+
+
 class CollisionLimit(mink.CollisionAvoidanceLimit):
     """``mink.CollisionAvoidanceLimit`` in mink's displacement units, braking-aware.
 
@@ -76,44 +129,28 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     the controller raises it only when the limits conflict, never to the full margin)."""
     active_pairs: np.ndarray = np.zeros(0, dtype=int)
     """Indices into ``geom_id_pairs`` of the rows the last call returned."""
-    _geoms: np.ndarray | None = None
-    _xpos_prev: np.ndarray | None = None
-    """Last step's geom positions and radius-scaled orientations (n, 12)."""
+    motion: GeomMotion | None = None
+    """The speed estimate of this limit's geoms (shared by the limits of one robot)."""
+    _motion_rows: np.ndarray | None = None
+
+    def geoms(self) -> np.ndarray:
+        """The geoms of this limit's pairs (sorted, unique)."""
+        return np.unique(np.array(self.geom_id_pairs, dtype=int).ravel())
 
     def _update_detection_distance(self, configuration: mink.Configuration, dt: float) -> None:
-        """Widen the detection range by the stopping distance of the fastest geom.
-
-        Speed: over the last step, the largest displacement of a geom centre plus its
-        bounding radius times the angle it turned (bounded from above), with a 2x margin.
-        """
-        if self._geoms is None:
-            self._geoms = np.unique(np.array(self.geom_id_pairs, dtype=int).ravel())
-            # |R - R'|_F = 2 sqrt(2) sin(angle / 2): scaled so a row holds r * angle.
-            self._rot_scale = (self.model.geom_rbound[self._geoms] / np.sqrt(2.0))[:, None]
-            self._state = np.empty((len(self._geoms), 12))
-            self._change = np.empty_like(self._state)
-        q = configuration.q
-        if self._xpos_prev is not None and np.array_equal(q, self._q_prev):
-            return  # the same configuration again (a re-solve within one step): keep it
-        data, state = configuration.data, self._state
-        np.take(data.geom_xpos, self._geoms, axis=0, out=state[:, :3])
-        np.multiply(data.geom_xmat[self._geoms], self._rot_scale, out=state[:, 3:])
-        speed = 0.0
-        if self._xpos_prev is not None:
-            change = np.subtract(state, self._xpos_prev, out=self._change)
-            np.multiply(change, change, out=change)
-            # sqrt(a^2 + b^2) >= (a + b) / sqrt(2): the sqrt(2) keeps it an upper bound.
-            speed = 2.0 * np.sqrt(2.0 * float(change.sum(axis=1).max())) / dt
-            self._xpos_prev[:] = state
-        else:
-            self._xpos_prev = state.copy()
-        self._q_prev = q.copy()
+        """Widen the detection range by the stopping distance of the fastest geom."""
+        if self.motion is None:
+            self.motion = GeomMotion(self.model, self.geoms())
+        if self._motion_rows is None:
+            self._motion_rows = self.motion.index(self.geoms())
+        speed = self.motion.speed(configuration, dt, self._motion_rows)
         stop = speed * speed / (2.0 * self.braking_deceleration)
         self.collision_detection_distance = self.base_detection_distance + stop + 2.0 * speed * dt
 
     def reset_motion(self) -> None:
         """Forget the previous geom positions (after a jump in configuration)."""
-        self._xpos_prev = None
+        if self.motion is not None:
+            self.motion.reset()
 
     def compute_qp_inequalities(
         self, configuration: mink.Configuration, dt: float
@@ -193,6 +230,9 @@ def make_collision_limits(
         )
         for distance, pairs in by_distance.items()
     ]
+    if limits:
+        motion = GeomMotion(m, np.unique(np.concatenate([lim.geoms() for lim in limits])))
     for limit in limits:
         limit.braking_deceleration = braking_deceleration
+        limit.motion = motion
     return limits

@@ -1,12 +1,15 @@
+import mink
 import mujoco
 import numpy as np
 import pytest
 
 from controller import QPController, Status
 from tasks.collision import (
+    DETECTION_DISTANCE,
     FLOOR_MIN_DISTANCE,
     SELF_MIN_DISTANCE,
     CollisionLimit,
+    make_collision_limits,
 )
 
 DT = 1 / 60
@@ -81,3 +84,25 @@ def test_limit_works_in_displacement_units(panda):
     assert np.all(h <= floor_limit.gain * gap + 1e-12)
     assert np.all(h >= 0.0)
     assert floor_limit.min_distance == pytest.approx(gap.min() + FLOOR_MIN_DISTANCE)
+
+
+def test_the_shared_motion_estimate_equals_each_limits_own(panda):
+    """One per-geom speed estimate serves every limit: each still takes the largest over
+    its own geoms, so its detection distance is the one it would compute alone."""
+    groups = panda.spec.collision_groups
+    shared = make_collision_limits(panda, groups, True)
+    assert len(shared) == 2 and shared[0].motion is shared[1].motion
+    alone = make_collision_limits(panda, groups, True)
+    for limit in alone:
+        limit.motion = None  # each builds its own estimate over its own geoms
+    ctrl = QPController(panda)
+    conf = mink.Configuration(panda.model)
+    twist = np.array([0.1, 0.05, -0.15, 0.3, 0.0, 0.4])
+    for _ in range(60):
+        ctrl.step(twist, DT)
+        conf.update(ctrl.q)
+        for a, b in zip(shared, alone, strict=True):
+            a._update_detection_distance(conf, DT)
+            b._update_detection_distance(conf, DT)
+            assert a.collision_detection_distance == b.collision_detection_distance
+    assert shared[0].collision_detection_distance > DETECTION_DISTANCE  # it was moving
