@@ -116,6 +116,13 @@ def export(args: argparse.Namespace) -> pathlib.Path:
             "--include-failures keeps failed ones"
         )
     episodes, ticks = [e for e, _ in kept], [t for _, t in kept]
+    for e in episodes:
+        if e.outcome == "success" and not e.detected_success:
+            print(
+                f"export: note: {e.path} episode {e.index} was ended as a success but the "
+                "scene's success test did not hold then; kept (the operator's call)",
+                file=sys.stderr,
+            )
     robot = load_robot(robot_name, edit=scene.edit)
     state_width = mujoco.mj_stateSize(robot.model, STATE_SPEC)
     for e in episodes:

@@ -312,3 +312,17 @@ def test_lerobot_loads_the_dataset_and_takes_a_batch(dataset):
     item = ds[5]
     assert tuple(item["action"].shape) == (2, 8)
     assert tuple(item["observation.images.front"].shape) == (3, SIZE, SIZE)
+
+
+def test_a_success_the_scene_did_not_confirm_is_kept_with_a_note(tmp_path, sessions):
+    log = load_log(sessions[0])
+    meta = dict(log.meta)
+    meta["episodes"] = [dict(e) for e in meta["episodes"]]
+    meta["episodes"][0]["detected_success"] = False  # the operator pressed Enter early
+    edited = tmp_path / "edited.npz"
+    np.savez(edited, meta=np.array(json.dumps(meta)), **log.arrays)
+    r = run("teleop.export", edited, "--out", tmp_path / "ds", "--fps", 5, "--size", 32)
+    assert r.returncode == 0, r.stderr
+    assert "episode 0 was ended as a success but the scene's success test did not hold" in r.stderr
+    info = json.loads((tmp_path / "ds/meta/info.json").read_text())
+    assert info["total_episodes"] == 2  # kept: the operator's call

@@ -33,6 +33,8 @@ class EpisodeSlice:
     end: int
     outcome: str
     task: str
+    detected_success: bool = False
+    """The scene's own success test held when the episode ended."""
 
 
 def check_session(log: LoadedLog, path: str) -> None:
@@ -53,7 +55,16 @@ def select_episodes(log: LoadedLog, path: str, include_failures: bool) -> list[E
     """The session's successful episodes (and failed or unfinished ones if asked)."""
     keep = {"success", "failure", "unfinished"} if include_failures else {"success"}
     return [
-        EpisodeSlice(log, path, e["index"], e["start"], e["end"], e["outcome"], log.meta["task"])
+        EpisodeSlice(
+            log,
+            path,
+            e["index"],
+            e["start"],
+            e["end"],
+            e["outcome"],
+            log.meta["task"],
+            bool(e.get("detected_success", False)),
+        )
         for e in log.meta["episodes"]
         if e["outcome"] in keep and e["end"] > e["start"]
     ]
