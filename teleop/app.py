@@ -18,7 +18,7 @@ import time
 import mujoco
 import mujoco.viewer
 
-from controller import DLSController, QPController, Robot, TeleopIKError, load_robot
+from controller import DLSController, QPController, Robot, TeleopIKError
 
 from .camera import workspace_camera
 from .cli_args import (
@@ -40,7 +40,7 @@ from .pacing import pacer
 from .plants import PLANTS, FrankyPlant, Plant, PlantError
 from .plot import plot_condition, summary_lines
 from .record import record_video
-from .scenes import SCENES, PickCube, Scene
+from .scenes import SCENES, PickCube, Scene, scene_robot
 from .scripts import SCRIPTS, from_log
 from .session import Session
 from .session_log import load_log, with_suffix
@@ -406,7 +406,7 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
         if (args.plant or args.sim) != "physics":
             raise TeleopIKError(f"--scene {args.scene} runs in physics: add --sim physics")
         scene = SCENES[args.scene]()
-    robot = load_robot(args.robot, edit=None if scene is None else scene.edit)
+    robot = scene_robot(args.robot, args.scene)
     paths = output_paths(args)
     for what, path in paths.items():
         check_writable(path, what)

@@ -11,6 +11,7 @@ an error leaves nothing behind.
 from __future__ import annotations
 
 import argparse
+import functools
 import multiprocessing
 import os
 import pathlib
@@ -22,7 +23,7 @@ import mujoco
 import numpy as np
 from tqdm import tqdm
 
-from controller import TeleopIKError, load_robot
+from controller import TeleopIKError
 from controller.exceptions import SessionLogError
 
 from .cli_args import positive_int
@@ -38,7 +39,7 @@ from .dataset.frames import (
 )
 from .dataset.render import init_worker, render_states
 from .dataset.writer import DatasetWriter
-from .scenes import SCENES
+from .scenes import SCENES, scene_robot
 from .session_log import load_log
 
 RENDER_CHUNK = 120
@@ -81,16 +82,11 @@ def load_sessions(paths: list[str]) -> list:
 
 
 def render_jobs(episodes, ticks_per_episode):
-    """(episode number, states) chunks in dataset order."""
-    for number, (episode, ticks) in enumerate(zip(episodes, ticks_per_episode, strict=True)):
+    """Chunks of at most RENDER_CHUNK logged states, episode after episode."""
+    for episode, ticks in zip(episodes, ticks_per_episode, strict=True):
         states = episode.log.arrays["state"][ticks]
         for lo in range(0, len(ticks), RENDER_CHUNK):
-            yield number, states[lo : lo + RENDER_CHUNK]
-
-
-def _render(job, cameras):
-    number, states = job
-    return number, render_states(states, cameras)
+            yield states[lo : lo + RENDER_CHUNK]
 
 
 def export(args: argparse.Namespace) -> pathlib.Path:
@@ -123,7 +119,7 @@ def export(args: argparse.Namespace) -> pathlib.Path:
                 "scene's success test did not hold then; kept (the operator's call)",
                 file=sys.stderr,
             )
-    robot = load_robot(robot_name, edit=scene.edit)
+    robot = scene_robot(robot_name, scene_name)
     state_width = mujoco.mj_stateSize(robot.model, STATE_SPEC)
     for e in episodes:
         if e.log.arrays["state"].shape[1] != state_width:
@@ -154,47 +150,32 @@ def _write(tmp, args, robot, episodes, ticks, cameras, robot_name, scene_name) -
         size=args.size,
     )
     data = mujoco.MjData(robot.model)
-    total = sum(len(t) for t in ticks)
     ctx = multiprocessing.get_context("spawn")
-    pending: dict[int, list[dict]] = {}
-    next_episode = 0
     try:
         with (
             ctx.Pool(
                 args.jobs, init_worker, (robot_name, scene_name, args.size, args.shadows)
             ) as pool,
-            tqdm(total=total, unit="frame", desc="rendering", file=sys.stderr) as bar,
+            tqdm(
+                total=sum(map(len, ticks)), unit="frame", desc="rendering", file=sys.stderr
+            ) as bar,
         ):
-            chunks_left = [int(np.ceil(len(t) / RENDER_CHUNK)) for t in ticks]
-            jobs = pool.imap(_RenderCall(cameras), render_jobs(episodes, ticks))
-            for number, frames in jobs:
-                pending.setdefault(number, []).append(frames)
-                bar.update(len(next(iter(frames.values()))))
-                while (
-                    next_episode in pending
-                    and len(pending[next_episode]) == chunks_left[next_episode]
-                ):
-                    parts = pending.pop(next_episode)
-                    episode = episodes[next_episode]
-                    writer.add_episode(
-                        episode_columns(episode, ticks[next_episode], robot, data),
-                        {c: np.concatenate([p[c] for p in parts]) for c in cameras},
-                        episode.task,
-                    )
-                    next_episode += 1
+            # imap returns the chunks in order: an episode is complete once it has its frames.
+            chunks = pool.imap(functools.partial(render_states, cameras=cameras),
+                               render_jobs(episodes, ticks))  # fmt: skip
+            for episode, episode_ticks in zip(episodes, ticks, strict=True):
+                parts = []
+                while sum(len(p[cameras[0]]) for p in parts) < len(episode_ticks):
+                    parts.append(next(chunks))
+                    bar.update(len(parts[-1][cameras[0]]))
+                writer.add_episode(
+                    episode_columns(episode, episode_ticks, robot, data),
+                    {c: np.concatenate([p[c] for p in parts]) for c in cameras},
+                    episode.task,
+                )
         writer.finish()
     finally:
         writer.close()
-
-
-class _RenderCall:
-    """A picklable job function for the pool."""
-
-    def __init__(self, cameras):
-        self.cameras = cameras
-
-    def __call__(self, job):
-        return _render(job, self.cameras)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -97,7 +97,12 @@ class Session:
         sent this tick moves the arm during the next interval) and those of the plant's
         allowed lag before it."""
         self.episodes = episodes
-        self._log_state = self.plant.mode == "physics"
+        self._state_size = (
+            mujoco.mj_stateSize(self.plant.model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+            if self.plant.mode == "physics"
+            else 0
+        )
+        """Length of the full physics state logged each tick (0: a plant without one)."""
         if episodes is not None:
             self._new_episode()
 
@@ -282,11 +287,11 @@ class Session:
     def _scene_fields(self) -> dict:
         """The full physics state of a simulated plant, and the episode columns."""
         fields = {}
-        if self._log_state:
-            model, data = self.plant.model, self.plant.data
-            spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-            state = np.empty(mujoco.mj_stateSize(model, spec))
-            mujoco.mj_getState(model, data, state, spec)
+        if self._state_size:
+            state = np.empty(self._state_size)  # a new row each tick: the log keeps it
+            mujoco.mj_getState(
+                self.plant.model, self.plant.data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS
+            )
             fields["state"] = state
         if self.episodes is not None:
             fields["episode"] = float(self.episodes.current.index)

@@ -14,7 +14,6 @@ import mujoco
 import numpy as np
 
 from controller import Robot
-from controller.registry import ROBOTS
 
 from ..session_log import LoadedLog
 from .errors import ExportError
@@ -82,7 +81,7 @@ def episode_columns(
 ) -> dict[str, np.ndarray]:
     """The numeric features of an episode's frames (see :mod:`.features`)."""
     a = episode.log.arrays
-    gripper = ROBOTS[robot.name].gripper
+    gripper = robot.spec.gripper
     fingers = robot.gripper_qpos_idx
     opening = a["q_plant"][ticks][:, fingers].sum(axis=1, keepdims=True)
     closed = a["gripper_closed"][ticks + 1][:, None] > 0.5

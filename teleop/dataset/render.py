@@ -10,16 +10,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from controller import load_robot
-
-from ..scenes import SCENES
+from ..scenes import scene_robot
 
 _worker: dict = {}
-
-
-def build_model(robot: str, scene: str) -> mujoco.MjModel:
-    """The model a session with this robot and scene recorded."""
-    return load_robot(robot, edit=SCENES[scene]().edit).model
 
 
 def init_worker(robot: str, scene: str, size: int, shadows: bool = False) -> None:
@@ -28,7 +21,7 @@ def init_worker(robot: str, scene: str, size: int, shadows: bool = False) -> Non
     Shadows are off unless asked: a software GL (no GPU) spends ~100 ms per frame on
     the shadow map, against ~16 ms for the whole 256 px frame without it.
     """
-    model = build_model(robot, scene)
+    model = scene_robot(robot, scene).model
     renderer = mujoco.Renderer(model, size, size)
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
