@@ -67,7 +67,8 @@ def check_trajectory(
     """Margins of a sampled trajectory (t [s] (N,), q and qdot (N, n_arm)).
 
     Accelerations and jerks are differentiated from the sampled velocities over
-    ``window`` seconds.
+    ``window`` seconds. NaN velocities mark samples without a command (between motions):
+    no derivative is taken across them.
     """
     t = np.asarray(t, float)
     q_arm, qdot_arm = np.asarray(q_arm, float), np.asarray(qdot_arm, float)
@@ -82,11 +83,12 @@ def check_trajectory(
         )
     else:
         lo, hi = -robot.v_max, robot.v_max
-    vel_margin = float(np.min(np.minimum(qdot_arm - lo, hi - qdot_arm)))
+    vel_margin = float(np.nanmin(np.minimum(qdot_arm - lo, hi - qdot_arm)))
     qddot = _smooth_derivative(t, qdot_arm, window)
-    acc = float(np.max(np.abs(qddot) / np.array(spec.a_max)))
+    acc = float(np.nanmax(np.abs(qddot) / np.array(spec.a_max)))
     jerk = float("nan")
     if spec.j_max is not None:
-        jerk = float(np.max(np.abs(_smooth_derivative(t, qddot, window)) / np.array(spec.j_max)))
+        qdddot = _smooth_derivative(t, qddot, window)
+        jerk = float(np.nanmax(np.abs(qdddot) / np.array(spec.j_max)))
     rate = (len(t) - 1) / (t[-1] - t[0]) if len(t) > 1 else 0.0
     return LimitReport(len(t), rate, pos_margin, vel_margin, acc, jerk)

@@ -42,10 +42,15 @@ class Recording:
     sim_time: list[float] = field(default_factory=list)
     q: list[np.ndarray] = field(default_factory=list)
     dq: list[np.ndarray] = field(default_factory=list)
+    dq_d: list[np.ndarray] = field(default_factory=list)
+    """The commanded joint velocities franky sent for that tick (libfranka's ``dq_d``):
+    the signal Franka's limits are stated for, and that a robot checks. NaN on ticks
+    without a velocity motion (idle, or the robot's own stop after an abort): each
+    motion is checked on its own."""
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(wall [s], sim time [s], q (N,7), dq (N,7))."""
+        """(wall [s], sim time [s], measured q (N,7), measured dq (N,7))."""
         with self.lock:
             return (
                 np.array(self.wall),
@@ -53,6 +58,11 @@ class Recording:
                 np.array(self.q),
                 np.array(self.dq),
             )
+
+    def commanded(self) -> np.ndarray:
+        """The commanded joint velocities dq_d (N,7) [rad/s]."""
+        with self.lock:
+            return np.array(self.dq_d)
 
 
 class FrankySim:
@@ -69,19 +79,32 @@ class FrankySim:
     def __enter__(self) -> FrankySim:
         recording = self.recording
 
+        commanded = [np.full(7, np.nan)]
+
         class _Recorder(franky_sim.SimulationServer):
             def run_once(self, realtime=True):
+                commanded[0] = np.full(7, np.nan)  # no velocity motion this tick
                 super().run_once(realtime)
                 data = self.sim.robots[0].data
+                dq_d = commanded[0]
                 with recording.lock:
                     recording.wall.append(time.monotonic())
                     recording.sim_time.append(float(data.time))
                     recording.q.append(data.qpos[:7].copy())
                     recording.dq.append(data.qvel[:7].copy())
+                    recording.dq_d.append(dq_d)
 
         self._sim = MujocoSimulator(enable_visualization=False)
         self._sim.__enter__()
         self._sim.add_robot()
+        arm = self._sim.robots[0]
+        servo = arm.joint_velocity_control
+
+        def velocity_control(target_dq, has_new_command=True):
+            commanded[0] = np.array(target_dq, float)  # what franky sent for this tick
+            servo(target_dq, has_new_command)
+
+        arm.joint_velocity_control = velocity_control
         self._server = _Recorder(self._sim, hostname_candidates=[self.host])
         self._server.init()
         self._server.run_async()
@@ -136,10 +159,26 @@ class CheckResult:
     exit_code: int
     end_reason: str
     limits: LimitReport
+    """franky's 1 kHz command (libfranka's dq_d) against Franka's limits, which are
+    stated for the commanded signal: what a robot checks before it moves."""
+    measured: LimitReport
+    """franky-sim's arm (measured q, dq): where it went. Its accelerations are its servo's
+    (a velocity loop on torque; joint 7's chatters at its 12 Nm limit), not ours."""
     tracking_rms_mm: float
     tracking_max_mm: float
     latency_ms: float
     ticks: int
+
+    @property
+    def ok(self) -> bool:
+        """The session ended cleanly, the command passed every limit, and the arm stayed
+        inside the position and velocity limits."""
+        return (
+            self.exit_code == 0
+            and self.limits.ok
+            and self.measured.position_margin >= 0.0
+            and self.measured.velocity_margin >= 0.0
+        )
 
 
 def run_check(
@@ -147,14 +186,12 @@ def run_check(
     extra_args: tuple[str, ...] = (),
     script: str = "robot_check",
     out: pathlib.Path | None = None,
-    tracking_threshold: float = 0.1,
+    tracking_threshold: float = 0.05,
 ) -> CheckResult:
     """Run the scripted session on franky-sim and check what the simulator recorded.
 
-    The session ticks on franky-sim's clock (about 88 % of real time here), but its
-    joint servo still follows a halt from 1.5 rad/s about 40 ms late, 0.05 rad on joint
-    4 in the stretch: the check allows 0.1 rad (the app's default for a real arm is
-    0.05 rad, with 0.1 s of lag allowed).
+    The session ticks on franky-sim's clock (about 88 % of real time here) with the
+    app's tracking threshold for a real arm (0.05 rad, 0.1 s of lag allowed).
     """
     robot = load_robot("fr3")
     with tempfile.TemporaryDirectory() as tmp:
@@ -177,14 +214,18 @@ def run_check(
             ).returncode  # fmt: skip
             time.sleep(0.3)  # the stop motion settles
         log = load_log(folder / "check.npz")
-    _, sim_t, q, dq = sim.recording.arrays()
-    start = max(0, int(np.searchsorted(sim.recording.arrays()[0], wall0)))
-    limits = check_trajectory(robot, sim_t[start:], q[start:], dq[start:])
+    wall, sim_t, q, dq = sim.recording.arrays()
+    start = max(0, int(np.searchsorted(wall, wall0)))
+    t, q, dq = sim_t[start:], q[start:], dq[start:]
+    dq_d = sim.recording.commanded()[start:]
+    limits = check_trajectory(robot, t, q, dq_d, window=0.001)
+    measured = check_trajectory(robot, t, q, dq)
     err = tcp_tracking_error_mm(robot, log.arrays["q"], log.arrays["q_plant"])
     return CheckResult(
         exit_code=code,
         end_reason=str(log.meta.get("end_reason")),
         limits=limits,
+        measured=measured,
         tracking_rms_mm=float(np.sqrt(np.mean(err**2))) if len(err) else float("nan"),
         tracking_max_mm=float(err.max()) if len(err) else float("nan"),
         latency_ms=command_latency_ms(log, sim.recording),
@@ -204,14 +245,18 @@ def main(argv: list[str] | None = None) -> int:
     result = run_check(args.host, extra)
     print(f"\nRobot check ({args.controller}) on franky-sim at {args.host}: {result.ticks} ticks, "
           f"exit {result.exit_code}, ended: {result.end_reason}")  # fmt: skip
+    print("  franky's 1 kHz command (dq_d), against Franka's limits:")
     for line in result.limits.lines():
-        print(f"  {line}")
+        print(f"    {line}")
+    print("  franky-sim's measured arm:")
+    for line in result.measured.lines():
+        print(f"    {line}")
     print(
         f"  TCP tracking error: RMS {result.tracking_rms_mm:.2f} mm, max {result.tracking_max_mm:.2f} mm"
     )
     print(f"  command-to-motion latency: {result.latency_ms:.1f} ms")
-    print("PASS" if result.limits.ok and result.exit_code == 0 else "FAIL")
-    return 0 if result.limits.ok and result.exit_code == 0 else 1
+    print("PASS" if result.ok else "FAIL")
+    return 0 if result.ok else 1
 
 
 if __name__ == "__main__":

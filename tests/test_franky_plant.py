@@ -47,10 +47,11 @@ def circle_check(tmp_path_factory):
 def test_qp_session_on_franky_sim_tracks_and_stays_in_the_limits(circle_check):
     result, out = circle_check
     assert result.exit_code == 0 and result.end_reason == "script end"
-    # What franky-sim's arm did, sampled at its 1 kHz loop: inside the position limits and
-    # the position-dependent velocity limits.
-    assert result.limits.rate_hz >= 250
-    assert result.limits.position_margin > 0 and result.limits.velocity_margin > 0
+    # franky's 1 kHz command (what a robot checks) inside every limit, and what franky-sim's
+    # arm did, sampled at its 1 kHz loop: inside the position limits and the
+    # position-dependent velocity limits.
+    assert result.limits.rate_hz >= 250 and result.limits.ok, result.limits.lines()
+    assert result.measured.position_margin > 0 and result.measured.velocity_margin > 0
     # Measured alone: RMS 0.8 mm, max 3.4 mm; on a loaded 2-core machine franky-sim runs
     # slower than real time and the arm lags more (RMS 6 mm, max 9 mm seen).
     assert result.tracking_max_mm < 25.0 and result.tracking_rms_mm < 10.0
@@ -64,16 +65,22 @@ def test_qp_session_on_franky_sim_tracks_and_stays_in_the_limits(circle_check):
 
 
 def test_the_full_robot_check_runs_without_a_fault(tmp_path):
-    """Circle, the stretch into the singularity, joint 7 into its limit, a stalled input:
-    no reflex, no tracking fault (0.1 rad on franky-sim, whose servo follows a halt ~40 ms
-    late), inside the position and position-dependent velocity limits. Its peak
-    acceleration is reported, not asserted: franky-sim's joint 7 servo chatters at its
-    12 Nm torque limit (0.97-1.03 a_max seen on single 1 ms samples)."""
+    """Circle, the stretch into the singularity, joint 7 into its limit, a stalled input,
+    at the app's 0.05 rad tracking threshold: no reflex, no tracking fault; franky's 1 kHz
+    command inside every FR3 limit (position, position-dependent velocity, acceleration,
+    jerk) and the arm inside the position and velocity limits. The arm's own acceleration
+    is franky-sim's servo's (joint 7's chatters at its 12 Nm torque limit): reported, not
+    asserted."""
     result = run_check(host="127.0.0.15", out=tmp_path)
     assert result.exit_code == 0 and result.end_reason == "script end", result.end_reason
-    assert result.limits.position_margin > 0.05 and result.limits.velocity_margin > 0.05
-    assert result.limits.jerk_ratio < 1.0
-    assert result.tracking_rms_mm < 15.0
+    assert result.ok and result.limits.ok, result.limits.lines()
+    # Measured here: command at 0.80 a_max (franky's factor) and 0.61 j_max; margins
+    # +0.38 rad and +0.31 rad/s.
+    assert result.limits.acceleration_ratio < 0.9 and result.limits.jerk_ratio < 0.9
+    assert result.measured.position_margin > 0.05 and result.measured.velocity_margin > 0.05
+    # Measured alone: RMS 0.65 mm, max 4.2 mm (before the feedback compared the reading
+    # with the newest reference: 6.9 mm, max 68 mm, and a fault at 0.05 rad).
+    assert result.tracking_rms_mm < 3.0 and result.tracking_max_mm < 20.0
 
 
 def wait_for_motion(sim, timeout=30.0):
@@ -81,7 +88,8 @@ def wait_for_motion(sim, timeout=30.0):
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
         _, _, _, dq = sim.recording.arrays()
-        if len(dq) and np.abs(dq[-20:]).max() > 0.05:
+        # Joints 1-6: joint 7 rings at about +-0.08 rad/s in franky-sim's idle hold.
+        if len(dq) and np.abs(dq[-20:, :6]).max() > 0.05:
             return
         time.sleep(0.05)
     raise AssertionError("the arm never moved")
@@ -116,10 +124,10 @@ def test_sigterm_brings_the_arm_to_rest_before_exit(tmp_path):
         wait_for_motion(sim)  # in the circle: the arm is moving
         time.sleep(0.3)
         proc.send_signal(signal.SIGTERM)
-        proc.communicate(timeout=60)
+        out, err = proc.communicate(timeout=60)
         exited = time.monotonic()
         wall, _, _, dq = sim.recording.arrays()
-    assert proc.returncode == 143
+    assert proc.returncode == 143, (out, err)
     before_exit = dq[wall <= exited][-50:]
     # At rest when the process exited (joint 7 rings at about +-0.08 rad/s in franky-sim's
     # own idle hold, with or without a client: the simulator's, not a command).
@@ -139,4 +147,5 @@ def test_plain_dls_unfiltered_is_refused_or_breaks_the_limits(tmp_path):
     )
     refused = result.exit_code == 3 and "refused" in result.end_reason
     assert refused or not result.limits.ok, (result.end_reason, result.limits.lines())
-    assert not result.limits.ok  # measured: 26x a_max and past the velocity profile
+    # The arm leaves the envelope: measured 26x a_max and past the velocity profile.
+    assert not result.measured.ok and not result.ok

@@ -57,3 +57,18 @@ def test_acceleration_and_jerk_violations_are_caught(fr3):
     dq[1000:, 5] = 1.0  # a 1 rad/s velocity step in one sample
     report = check_trajectory(fr3, t, q, dq)
     assert not report.ok and report.acceleration_ratio > 1.0 and report.jerk_ratio > 1.0
+
+
+def test_no_derivative_is_taken_across_samples_without_a_command(fr3):
+    """An aborted motion (the command vanishes at speed; the robot stops itself) and the
+    next motion from rest: each checked on its own. The same jump inside one motion is a
+    violation."""
+    t, q, dq = smooth_stream(fr3)
+    gap = slice(400, 450)  # the robot's own stop: no command
+    jumped = dq.copy()
+    jumped[gap] = 0.0
+    assert not check_trajectory(fr3, t, q, jumped, window=0.001).ok
+    dq[gap] = np.nan
+    report = check_trajectory(fr3, t, q, dq, window=0.001)
+    assert report.ok, report.lines()
+    assert report.acceleration_ratio == pytest.approx(0.3 * np.pi**2 / 10, rel=0.02)

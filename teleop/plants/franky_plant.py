@@ -73,8 +73,14 @@ class FrankyPlant(Plant):
         self.hold = hold
         self.feedback_gain = feedback_gain
         """[1/s]: the velocity sent is the reference's plus this times the position error
-        (reference minus measured), so the arm converges onto the reference instead of
-        lagging it by the pipeline's latency."""
+        (reference minus measured, both at the time of the last reading), so the arm
+        converges onto the reference instead of lagging it by the pipeline's latency."""
+        self._q_ref_at_reading: np.ndarray | None = None
+        """The arm reference [rad] for the moment of the last reading (the start of the
+        interval the last command covered). Comparing the reading with the newest
+        reference instead, a tick or two ahead, biased the command by gain x dt x v:
+        franky-sim's arm ran 8 % faster than the reference at the velocity cap and drifted
+        0.05 rad ahead."""
         self.connect_timeout = connect_timeout
         self.tracking_threshold = tracking_threshold
         self.dynamics_factor = dynamics_factor
@@ -120,12 +126,15 @@ class FrankyPlant(Plant):
         fr.joint_jerk_limit.set(
             np.minimum(np.asarray(fr.joint_jerk_limit.max, float), spec.j_max).tolist()
         )
-        fr.relative_dynamics_factor = min(1.0, FRANKY_DYNAMICS_HEADROOM * self.dynamics_factor)
+        franky_factor = min(1.0, FRANKY_DYNAMICS_HEADROOM * self.dynamics_factor)
+        fr.relative_dynamics_factor = franky_factor
         franky_max = np.asarray(fr.joint_velocity_limit.max, float)
         # The filter allows franky's whole envelope; the controllers plan at 90 % of its
-        # velocity so the feedback term has room to pull a lagging arm back (measured on
-        # franky-sim: at the cap franky clipped it and the lag grew into a tracking fault).
-        envelope = self.robot.with_limits(franky_max, self.dynamics_factor, a_arm)
+        # velocity and at 1/1.6 of its acceleration, so the feedback term has room to pull
+        # a lagging arm back (measured on franky-sim: with the filter at the controllers'
+        # own bounds, the arm overran a halt from 1.7 rad/s by 0.05 rad, the feedback
+        # clipped away; at the velocity cap the lag grew into a tracking fault).
+        envelope = self.robot.with_limits(franky_max, franky_factor, a_arm)
         if self.filter is not None:
             self.filter = LimitFilter(envelope)
         self.robot = self.robot.with_limits(
@@ -149,14 +158,16 @@ class FrankyPlant(Plant):
     def reset(self, q: np.ndarray) -> None:
         """A real arm cannot be teleported: read where it is (the session starts there)."""
         self._read()
+        self._q_ref_at_reading = self.data.qpos[self.robot.qpos_idx].copy()
         if self.filter is not None:
             self.filter.reset(self.measured_qdot_arm)
 
     def apply(self, q: np.ndarray, qdot: np.ndarray, dt: float, gripper_closed: bool) -> None:
         """Send the arm velocity (through the limit filter) and read the measured state."""
         idx = self.robot.qpos_idx
-        v = np.asarray(qdot, float)[self.robot.dof_idx]
-        v = v + self.feedback_gain * (q[idx] - self.data.qpos[idx])
+        v_ref = v = np.asarray(qdot, float)[self.robot.dof_idx]
+        if self._q_ref_at_reading is not None:
+            v = v + self.feedback_gain * (self._q_ref_at_reading - self.data.qpos[idx])
         if self.filter is not None:
             v = self.filter(self.measured_q, v, dt)
         try:
@@ -173,6 +184,7 @@ class FrankyPlant(Plant):
             width = 2 * (gripper.closed if gripper_closed else gripper.open)
             self.gripper.move_async(width, 0.05)
         self._read()
+        self._q_ref_at_reading = q[idx] - v_ref * dt
         self.data.qpos[self.robot.gripper_qpos_idx] = self.gripper_qpos
 
     def clock(self) -> float | None:
