@@ -53,7 +53,8 @@ DEFAULT_PLOT = "figures/day3_jacobian_condition.png"
 class SessionTerminated(BaseException):
     """SIGTERM arrived: end the session and write its outputs. Not an ``Exception``
     (like KeyboardInterrupt): no ``except Exception`` on the way may swallow it (one
-    around franky's gripper connect did, and the session flew on to its end)."""
+    around franky's gripper connect did, and the session flew on to its end).
+    """
 
 
 def build_parser() -> argparse.ArgumentParser:

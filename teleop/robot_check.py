@@ -172,7 +172,8 @@ class CheckResult:
     @property
     def ok(self) -> bool:
         """The session ended cleanly, the command passed every limit, and the arm stayed
-        inside the position and velocity limits."""
+        inside the position and velocity limits.
+        """
         return (
             self.exit_code == 0
             and self.limits.ok
