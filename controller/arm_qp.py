@@ -121,7 +121,7 @@ class ArmQPBuilder:
             e[r[i] : r[i + 1]] = we
             mu += mu_i
         H = W.T @ W
-        H.flat[:: len(H) + 1] += mu
+        H.reshape(-1)[:: len(H) + 1] += mu  # the diagonal, through a view
         c = -(e @ W)
         lb, ub = self.bounds(configuration, dt)
         G = h = None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+import math
 import time
 from dataclasses import dataclass
 
@@ -55,12 +56,13 @@ def clip_twist(
     twist_world: np.ndarray, v_lin_max: float, v_ang_max: float
 ) -> tuple[np.ndarray, bool]:
     """Scale a twist down uniformly so |v| <= v_lin_max [m/s] and |w| <= v_ang_max [rad/s]."""
-    v2 = float(twist_world[:3] @ twist_world[:3])
-    w2 = float(twist_world[3:] @ twist_world[3:])
+    vx, vy, vz, wx, wy, wz = twist_world.tolist()  # six floats: plain Python is fastest
+    v2 = vx * vx + vy * vy + vz * vz
+    w2 = wx * wx + wy * wy + wz * wz
     if v2 <= v_lin_max**2 and w2 <= v_ang_max**2:
         return twist_world, False
     scale = min(
-        v_lin_max / np.sqrt(v2) if v2 > 0 else 1.0, v_ang_max / np.sqrt(w2) if w2 > 0 else 1.0
+        v_lin_max / math.sqrt(v2) if v2 > 0 else 1.0, v_ang_max / math.sqrt(w2) if w2 > 0 else 1.0
     )
     return twist_world * min(scale, 1.0), True
 
@@ -235,7 +237,7 @@ class Controller(abc.ABC):
         """
         t0 = time.perf_counter()
         p_tcp, quat_tcp = self.tcp_pose_arrays()
-        if not (np.isfinite(dt) and dt > 0.0):
+        if not (math.isfinite(dt) and dt > 0.0):
             return self._hold(
                 Status.INVALID_COMMAND, 1.0 / 60.0, np.zeros(6), False, t0, move=False
             )
@@ -252,7 +254,7 @@ class Controller(abc.ABC):
             twist = np.asarray(twist_world, dtype=float)
             if twist.shape != (6,):
                 raise InvalidCommandError(f"twist must have shape (6,), got {twist.shape}")
-            if not np.isfinite(twist).all():
+            if not all(map(math.isfinite, twist.tolist())):
                 return self._hold(Status.INVALID_COMMAND, dt, np.zeros(6), False, t0)
             self._since_command = 0.0
         twist, clipped = clip_twist(twist, *self._speed_limits())
@@ -435,7 +437,8 @@ class Controller(abc.ABC):
         t0: float,
     ) -> StepResult:
         robot = self.robot
-        self._qdot_prev = qdot[self._arm].copy()
+        qdot_arm = qdot[self._arm]
+        self._qdot_prev = qdot_arm.copy()
         self._after_step(qdot)
         q = self.configuration.data.qpos.copy()
         q_arm = q[self._qsel]
@@ -457,14 +460,14 @@ class Controller(abc.ABC):
             q=q,
             qdot=qdot,
             status=status,
-            target_wxyz_xyz=np.concatenate([target.quat, target.p]),
+            target_wxyz_xyz=np.concatenate((target.quat, target.p)),
             cond=metrics.cond,
             sigma_min=metrics.sigma_min,
             manipulability=metrics.manipulability,
-            pos_error=float(np.sqrt(d @ d)),
-            rot_error=float(np.sqrt(w @ w)),
+            pos_error=math.sqrt(d @ d),
+            rot_error=math.sqrt(w @ w),
             limit_margin=min_margin,
-            vel_ratio=float((np.abs(qdot[self._arm]) * self._inv_v_max).max()),
+            vel_ratio=float((np.abs(qdot_arm) * self._inv_v_max).max()),
             solve_time=time.perf_counter() - t0,
             twist_applied=twist,
             command_clipped=clipped,

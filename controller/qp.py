@@ -181,6 +181,8 @@ class QPController(Controller):
         self.builder = ArmQPBuilder(robot, self.tasks, self.limits, p.damping)
         self.backend = make_backend(p.solver)
         self._dq = np.zeros(robot.model.nv)
+        self._T_world_target = SE3.identity()
+        """The frame task's target, updated in place each step."""
         self.fallback_backend = make_backend("daqp") if p.solver != "daqp" else None
         """An exact active-set solver tried when the chosen backend fails."""
         self.fallback_solves = 0
@@ -289,7 +291,11 @@ class QPController(Controller):
         self, jac: np.ndarray, p_tcp: np.ndarray, quat_tcp: np.ndarray, dt: float
     ) -> SolveOutput:
         target = self.target
-        self.frame_task.set_target(SE3(wxyz_xyz=np.concatenate([target.quat, target.p])))
+        # mink's FrameTask.set_target copies an SE3 each step: write the target in place.
+        T = self._T_world_target
+        T.wxyz_xyz[:4] = target.quat
+        T.wxyz_xyz[4:] = target.p
+        self.frame_task.transform_target_to_world = T
         qp = self.builder.build(self.configuration, dt)
         x = self.backend.solve(qp)
         if x is None and self.fallback_backend is not None:

@@ -11,6 +11,9 @@ Every backend returns the minimiser or None; solver exceptions become None.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import daqp
 import numpy as np
 import osqp
@@ -46,7 +49,7 @@ class QPBackend:
             x = self._solve(qp)
         except Exception:
             return None
-        if x is None or not np.isfinite(x).all():
+        if x is None or not math.isfinite(x @ x):  # any NaN or inf makes the sum so
             return None
         return x
 
@@ -58,11 +61,14 @@ class DaqpBackend(QPBackend):
     """DAQP, a dual active-set solver; exact on these small dense QPs."""
 
     name = "daqp"
+    _no_rows: np.ndarray = np.zeros((0, 0))
 
     def _solve(self, qp: ArmQP) -> np.ndarray | None:
         n = len(qp.c)
         if qp.G is None:
-            A, upper, lower = np.zeros((0, n)), qp.ub, qp.lb
+            if self._no_rows.shape[1] != n:
+                self._no_rows = np.zeros((0, n))
+            A, upper, lower = self._no_rows, qp.ub, qp.lb
         else:
             A = qp.G
             upper = np.concatenate([qp.ub, qp.h])
@@ -71,69 +77,101 @@ class DaqpBackend(QPBackend):
         return np.asarray(x) if exitflag > 0 else None
 
 
+@dataclass
+class _OsqpProblem:
+    """One set-up OSQP solver for a given row count, with its CSC value orders."""
+
+    solver: osqp.OSQP
+    a_rows: np.ndarray
+    a_cols: np.ndarray
+    A: np.ndarray
+    """Dense [I; G] buffer the values are read from."""
+
+
 class OsqpBackend(QPBackend):
-    """A persistent, warm-started OSQP solver."""
+    """Persistent, warm-started OSQP solvers, one per constraint row count.
+
+    The row limits' rows (collision pairs in range) come and go, and OSQP's sparsity
+    pattern is fixed at setup: each row count gets its own solver, set up the first time
+    it occurs and afterwards only updated (a new setup at every change of the row count
+    was the osqp variant's p99 of ~1.1 ms; one solver padded to the largest count made
+    every solve slower). A switch between solvers warm-starts the new one from the last
+    solution.
+    """
 
     name = "osqp"
 
     def __init__(self, **settings: object) -> None:
         self.settings = {**OSQP_SETTINGS, **settings}
-        self._solver = None
-        self._shape: tuple[int, int] | None = None
+        self._problems: dict[tuple[int, int], _OsqpProblem] = {}
+        self._last: tuple[int, int] | None = None
+        self._x: np.ndarray | None = None
+        self._cold: set[tuple[int, int]] = set()
+        """Solvers whose next solve starts cold (after a reset)."""
         self.setups = 0
 
     def reset(self) -> None:
-        """Drop the solver: the next solve sets it up again (cold start)."""
-        self._solver = None
-        self._shape = None
+        """Forget the warm starts: each solver's next solve starts cold (the set-up
+        solvers are kept: setting one up costs ~1 ms).
+        """
+        self._cold = set(self._problems)
+        self._last = self._x = None
 
-    def _setup(self, qp: ArmQP) -> None:
-        n = len(qp.c)
-        m_rows = 0 if qp.G is None else qp.G.shape[0]
-        rows, cols = np.triu_indices(n)
-        order = np.lexsort((rows, cols))  # CSC order: by column, then row
-        self._p_rows, self._p_cols = rows[order], cols[order]
+    def _setup(self, qp: ArmQP, n: int, m: int) -> _OsqpProblem:
+        if not hasattr(self, "_p_rows") or len(self._p_rows) != n * (n + 1) // 2:
+            rows, cols = np.triu_indices(n)
+            order = np.lexsort((rows, cols))  # CSC order: by column, then row
+            self._p_rows, self._p_cols = rows[order], cols[order]
         P = sparse.csc_matrix(
             (qp.H[self._p_rows, self._p_cols], (self._p_rows, self._p_cols)), shape=(n, n)
         )
-        A_dense = np.eye(n) if qp.G is None else np.vstack([np.eye(n), np.ones((m_rows, n))])
-        A = sparse.csc_matrix(A_dense)
-        self._a_rows, self._a_cols = A.nonzero()
-        a_order = np.lexsort((self._a_rows, self._a_cols))
-        self._a_rows, self._a_cols = self._a_rows[a_order], self._a_cols[a_order]
+        # The pattern from ones (a dense G may hold exact zeros that csc would drop).
+        A = sparse.csc_matrix(np.vstack([np.eye(n), np.ones((m, n))]))
+        a_rows, a_cols = A.nonzero()
+        a_order = np.lexsort((a_rows, a_cols))
+        problem = _OsqpProblem(
+            osqp.OSQP(), a_rows[a_order], a_cols[a_order], np.vstack([np.eye(n), np.zeros((m, n))])
+        )
         lower, upper = self._bounds(qp)
-        solver = osqp.OSQP()
-        solver.setup(P, qp.c, A, lower, upper, **self.settings)
-        if qp.G is not None:
-            solver.update(Ax=self._a_values(qp))
-        self._solver, self._shape = solver, (n, m_rows)
+        problem.solver.setup(P, qp.c, A, lower, upper, **self.settings)
         self.setups += 1
+        return problem
 
-    def _bounds(self, qp: ArmQP) -> tuple[np.ndarray, np.ndarray]:
+    @staticmethod
+    def _bounds(qp: ArmQP) -> tuple[np.ndarray, np.ndarray]:
         if qp.G is None:
             return qp.lb, qp.ub
         return (np.concatenate([qp.lb, np.full(len(qp.h), -np.inf)]), np.concatenate([qp.ub, qp.h]))
 
-    def _a_values(self, qp: ArmQP) -> np.ndarray:
-        n = len(qp.c)
-        A = np.vstack([np.eye(n), qp.G])
-        return A[self._a_rows, self._a_cols]
-
     def _solve(self, qp: ArmQP) -> np.ndarray | None:
-        shape = (len(qp.c), 0 if qp.G is None else qp.G.shape[0])
-        if self._solver is None or shape != self._shape:
-            self._setup(qp)
-        else:
-            lower, upper = self._bounds(qp)
-            kwargs = {"Px": qp.H[self._p_rows, self._p_cols], "q": qp.c, "l": lower, "u": upper}
-            if qp.G is not None:
-                kwargs["Ax"] = self._a_values(qp)
-            self._solver.update(**kwargs)
-        result = self._solver.solve(raise_error=False)
+        n = len(qp.c)
+        key = (n, 0 if qp.G is None else len(qp.h))
+        problem = self._problems.get(key)
+        if problem is None:
+            problem = self._problems[key] = self._setup(qp, *key)
+        if key[1]:
+            problem.A[n:] = qp.G
+        lower, upper = self._bounds(qp)
+        problem.solver.update(
+            Px=qp.H[self._p_rows, self._p_cols],
+            q=qp.c,
+            Ax=problem.A[problem.a_rows, problem.a_cols],
+            l=lower,
+            u=upper,
+        )
+        if key in self._cold:
+            self._cold.discard(key)
+            problem.solver.warm_start(x=np.zeros(n), y=np.zeros(n + key[1]))
+        elif key != self._last and self._x is not None and len(self._x) == n:
+            problem.solver.warm_start(x=self._x)
+        self._last = key
+        result = problem.solver.solve(raise_error=False)
         status = result.info.status_val
         if status not in (1, 2):  # solved, solved inaccurate
-            self._solver.warm_start(x=np.zeros(len(qp.c)))
+            problem.solver.warm_start(x=np.zeros(n))
+            self._x = None
             return None
+        self._x = result.x
         return result.x
 
 

@@ -10,9 +10,10 @@ from mink import SE3
 from .status import Status
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class StepResult:
-    """Outcome and metrics of one differential-IK step.
+    """Outcome and metrics of one differential-IK step (a plain record: a frozen
+    dataclass cost 2.5 us of every 50-90 us step to build).
 
     Conditioning metrics are of the 6xN TCP Jacobian ``[jacp; jacr]`` (arm columns)
     at the configuration the step started from (the Jacobian the step used).

@@ -28,6 +28,9 @@ import numpy as np
 from .exceptions import InvalidParameterError
 from .status import Status
 
+LOOKAHEAD_DAMPING = 1e-6
+"""eps of the look-ahead's damped inverse."""
+
 
 @dataclass(frozen=True)
 class SingularityParams:
@@ -81,10 +84,12 @@ def singularity_scale(
     norm = float(np.linalg.norm(twist))
     moving_toward = False
     if norm > 0.0:
-        U, sigma, Vt = np.linalg.svd(jac, full_matrices=False)
         step = (params.lookahead / norm) * twist
-        damped = sigma / (sigma * sigma + 1e-6)  # damped inverse: finite at the singularity
-        dq = Vt.T @ (damped * (U.T @ step))
+        # Damped inverse J^T (J J^T + eps I)^-1 (= V diag(s / (s^2 + eps)) U^T, finite at
+        # the singularity), by one small solve instead of an SVD.
+        jjt = jac @ jac.T
+        jjt.reshape(-1)[:: len(jjt) + 1] += LOOKAHEAD_DAMPING
+        dq = jac.T @ np.linalg.solve(jjt, step)
         dq_norm = float(np.linalg.norm(dq))
         if dq_norm > params.max_lookahead_joint_step:
             dq *= params.max_lookahead_joint_step / dq_norm

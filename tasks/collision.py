@@ -12,6 +12,7 @@ Adjacent links (parent-child) are skipped by mink. Constraints become active wit
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mink
@@ -53,6 +54,12 @@ SPEED_CAP_DISTANCE = 0.10
 """Closer than this [m] the step status says "near collision"."""
 
 
+_NO_PAIRS = np.zeros(0, dtype=int)
+_NO_PAIRS.setflags(write=False)
+_NO_ROWS = mink.Constraint()
+"""What a limit with no pair in range returns (inactive; shared, never modified)."""
+
+
 class GeomMotion:
     """Upper bounds on how fast geoms moved over the last step [m/s].
 
@@ -86,10 +93,10 @@ class GeomMotion:
 
     def speed(self, configuration: mink.Configuration, dt: float, rows: np.ndarray) -> float:
         """The bound over ``rows`` for the step that led to ``configuration`` [m/s]."""
-        if configuration.q.tobytes() != self._q_prev:
+        if configuration.data.qpos.tobytes() != self._q_prev:
             self._update(configuration)
         # sqrt(a^2 + b^2) >= (a + b) / sqrt(2): the sqrt(2) keeps it an upper bound.
-        return 2.0 * np.sqrt(2.0 * float(self._squared[rows].max())) / dt
+        return 2.0 * math.sqrt(2.0 * float(self._squared[rows].max())) / dt
 
     def _update(self, configuration: mink.Configuration) -> None:
         data, state = configuration.data, self._state
@@ -103,7 +110,7 @@ class GeomMotion:
         else:
             self._prev = state.copy()
             self._squared[:] = 0.0
-        self._q_prev = configuration.q.tobytes()
+        self._q_prev = configuration.data.qpos.tobytes()
 
 
 class CollisionLimit(mink.CollisionAvoidanceLimit):
@@ -179,10 +186,11 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             rows.append(-row if dist >= 0 else row)
             distances.append(dist)
             pairs.append(idx)
-        self.active_pairs = np.array(pairs, dtype=int)
         if not rows:
+            self.active_pairs = _NO_PAIRS
             self.min_distance = float("inf")
-            return mink.Constraint()
+            return _NO_ROWS
+        self.active_pairs = np.array(pairs, dtype=int)
         dist = np.array(distances)
         self.min_distance = float(dist.min())
         gap = dist - self.minimum_distance_from_collisions + self.margin_slack

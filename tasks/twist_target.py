@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,12 +67,12 @@ class TwistTarget:
         """Apply the leash toward the TCP pose; return True if the target was pulled."""
         pulled = False
         d = self.p - p_tcp
-        dist = float(np.sqrt(d @ d))
+        dist = math.sqrt(d @ d)
         if dist > self.leash.max_distance:
             self.p = p_tcp + d * (self.leash.max_distance / dist)
             pulled = True
         w_err = quat_error(self.quat, quat_tcp)
-        angle = float(np.sqrt(w_err @ w_err))
+        angle = math.sqrt(w_err @ w_err)
         if angle > self.leash.max_angle:
             self.quat = quat_mul(quat_from_rotvec(w_err * (self.leash.max_angle / angle)), quat_tcp)
             pulled = True

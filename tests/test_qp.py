@@ -4,7 +4,7 @@ import pytest
 import qpsolvers
 
 from controller import DLSController, InvalidParameterError, QPController, Status
-from controller.qp_backends import QPBackend
+from controller.qp_backends import DaqpBackend, OsqpBackend, QPBackend
 
 DT = 1 / 60
 
@@ -155,3 +155,29 @@ def test_osqp_solver_is_set_up_once_and_reused(panda):
         ctrl.step(np.array([0.1 if k < 60 else -0.1, 0, 0, 0, 0, 0.2]), DT)
     assert ctrl.backend.setups == 1
     assert ctrl.fallback_solves == 0
+
+
+def test_osqp_keeps_one_solver_per_row_count_and_matches_daqp(panda):
+    """Collision rows come and go: one OSQP setup per distinct row count, none again
+    after a reset, and every QP solved as DAQP (an exact active-set solver) solves it.
+    """
+    ctrl = QPController(panda, solver="daqp")
+    osqp_backend, daqp_backend = OsqpBackend(), DaqpBackend()
+    push = [np.array([0.0, 0.0, -0.25, 0.0, 0.0, 0.0])] * 150  # down toward the floor
+    push += [np.array([0.25, 0.0, 0.0, 0.0, 0.0, 0.6])] * 150
+    row_counts, worst = [], 0.0
+    for twist in push:
+        ctrl.step(twist, DT)
+        qp = ctrl.builder.build(ctrl.configuration, DT)
+        row_counts.append(0 if qp.G is None else len(qp.h))
+        x_daqp = daqp_backend.solve(qp)
+        worst = max(worst, float(np.abs(osqp_backend.solve(qp) - x_daqp).max()))
+    assert len(set(row_counts)) >= 3 and max(row_counts) > 0  # rows did come and go
+    assert osqp_backend.setups == len(set(row_counts))
+    # [rad] of steps up to 0.036 rad: OSQP's own accuracy at eps 1e-7 (a solver set up
+    # afresh for each QP differs from DAQP by as much: 4.1e-5 measured, warm 3.7e-5).
+    assert worst < 1e-4
+    osqp_backend.reset()
+    qp = ctrl.builder.build(ctrl.configuration, DT)
+    assert osqp_backend.solve(qp) is not None
+    assert osqp_backend.setups == len(set(row_counts))  # cold again, without a new setup
