@@ -301,7 +301,7 @@ class Controller(abc.ABC):
             out = self._solve(jac, p_tcp, quat_tcp, dt)
         except Exception:
             out = SolveOutput(np.zeros(self.robot.model.nv), False)
-        if not (out.ok and np.isfinite(out.dq).all()):
+        if not (out.ok and math.isfinite(out.dq @ out.dq)):  # no NaN, no inf
             return self._hold(Status.QP_FAILED, dt, twist, clipped, t0, metrics=metrics)
         qdot = out.dq / dt
         self.configuration.integrate_inplace(qdot, dt)
@@ -454,8 +454,6 @@ class Controller(abc.ABC):
         status = min(present, key=_RANK.__getitem__) if present else Status.TRACKING
         p_tcp, quat_tcp = self.tcp_pose_arrays()
         target = self.target
-        d = target.p - p_tcp
-        w = quat_error(target.quat, quat_tcp)
         return StepResult(
             q=q,
             qdot=qdot,
@@ -464,8 +462,8 @@ class Controller(abc.ABC):
             cond=metrics.cond,
             sigma_min=metrics.sigma_min,
             manipulability=metrics.manipulability,
-            pos_error=math.sqrt(d @ d),
-            rot_error=math.sqrt(w @ w),
+            pos_error=mujoco.mju_dist3(target.p, p_tcp),
+            rot_error=mujoco.mju_norm3(quat_error(target.quat, quat_tcp)),
             limit_margin=min_margin,
             vel_ratio=float((np.abs(qdot_arm) * self._inv_v_max).max()),
             solve_time=time.perf_counter() - t0,

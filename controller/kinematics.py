@@ -28,7 +28,7 @@ class JacobianMetrics(NamedTuple):
 
 def jacobian_metrics(jac_world: np.ndarray) -> JacobianMetrics:
     """Compute cond(J), sigma_min and manipulability from one SVD of ``jac_world``."""
-    _, sigma, _, info = lapack.dgesdd(jac_world, compute_uv=0)  # singular values only
+    _, sigma, _, info = lapack.dgesvd(jac_world, compute_uv=0)  # singular values only
     values = sigma.tolist()  # a handful of floats: plain Python is faster than numpy here
     if info != 0 or not all(math.isfinite(v) for v in values):
         return JacobianMetrics(float("inf"), 0.0, 0.0)

@@ -154,6 +154,28 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         stop = speed * speed / (2.0 * self.braking_deceleration)
         self.collision_detection_distance = self.base_detection_distance + stop + 2.0 * speed * dt
 
+    def _broadphase_survivors(self, data: mujoco.MjData) -> np.ndarray:
+        """The broadphase of mink's limit (bounding spheres, planes by signed distance;
+        the same survivors) in fewer numpy calls: in-place products and row sums
+        instead of einsum, the plane normals as a view, no concatenation of one part.
+        """
+        margin = self.collision_detection_distance
+        xpos = data.geom_xpos
+        parts = [self._keep_idx] if self._keep_idx.size else []
+        if self._ss_idx.size:
+            diff = xpos[self._ss_g1] - xpos[self._ss_g2]
+            diff *= diff
+            bound = self._ss_rsum + margin
+            parts.append(self._ss_idx[diff.sum(axis=1) <= bound * bound])
+        if self._pg_idx.size:
+            normal = data.geom_xmat[self._pg_plane][:, 2::3]  # z axis: columns 2, 5, 8
+            diff = xpos[self._pg_other] - xpos[self._pg_plane]
+            diff *= normal
+            parts.append(self._pg_idx[diff.sum(axis=1) <= margin + self._pg_rother])
+        if len(parts) == 1:
+            return parts[0]
+        return np.concatenate(parts) if parts else self._keep_idx
+
     def reset_motion(self) -> None:
         """Forget the previous geom positions (after a jump in configuration)."""
         if self.motion is not None:

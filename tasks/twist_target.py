@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 from mink import SE3
 
@@ -66,13 +66,12 @@ class TwistTarget:
     def pull_in_to(self, p_tcp: np.ndarray, quat_tcp: np.ndarray) -> bool:
         """Apply the leash toward the TCP pose; return True if the target was pulled."""
         pulled = False
-        d = self.p - p_tcp
-        dist = math.sqrt(d @ d)
+        dist = mujoco.mju_dist3(self.p, p_tcp)
         if dist > self.leash.max_distance:
-            self.p = p_tcp + d * (self.leash.max_distance / dist)
+            self.p = p_tcp + (self.p - p_tcp) * (self.leash.max_distance / dist)
             pulled = True
         w_err = quat_error(self.quat, quat_tcp)
-        angle = math.sqrt(w_err @ w_err)
+        angle = mujoco.mju_norm3(w_err)
         if angle > self.leash.max_angle:
             self.quat = quat_mul(quat_from_rotvec(w_err * (self.leash.max_angle / angle)), quat_tcp)
             pulled = True

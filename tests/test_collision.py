@@ -106,3 +106,23 @@ def test_the_shared_motion_estimate_equals_each_limits_own(panda):
             b._update_detection_distance(conf, DT)
             assert a.collision_detection_distance == b.collision_detection_distance
     assert shared[0].collision_detection_distance > DETECTION_DISTANCE  # it was moving
+
+
+def test_broadphase_keeps_exactly_minks_survivors(panda):
+    """Our leaner broadphase against mink's own, on random configurations and detection
+    ranges: the same pairs survive (floor planes and bounding spheres)."""
+    ctrl = QPController(panda)
+    rng = np.random.default_rng(3)
+    data = ctrl.configuration.data
+    kept = 0
+    for _ in range(200):
+        q = panda.q_home.copy()
+        q[panda.qpos_idx] = rng.uniform(panda.q_min, panda.q_max)
+        ctrl.configuration.update(q)
+        for limit in ctrl.collision_limits:
+            limit.collision_detection_distance = rng.uniform(0.0, 0.3)
+            ours = np.sort(limit._broadphase_survivors(data))
+            theirs = np.sort(mink.CollisionAvoidanceLimit._broadphase_survivors(limit, data))
+            np.testing.assert_array_equal(ours, theirs)
+            kept += len(ours)
+    assert kept > 0
