@@ -49,6 +49,7 @@ class ArmQPBuilder:
         self.arm = robot.dof_sel
         n = robot.n_arm
         self._velocity_bounds = np.full(n, np.inf)
+        self._dt: float | None = None  # the step the cached velocity bounds are for
         # Position limits folded into per-joint arrays: ub = g * upper - g * q, etc.
         self._g = np.zeros(n)
         self._qsel = robot.qpos_sel
@@ -86,9 +87,15 @@ class ArmQPBuilder:
         """Bounds from the position and velocity limits alone [rad] (always lb <= 0 <= ub
         inside the position limits).
         """
-        v = self._velocity_bounds * dt
+        if dt != self._dt:
+            self._dt = dt
+            self._v_dt = self._velocity_bounds * dt
+            self._minus_v_dt = -self._v_dt
         gq = self._g * configuration.data.qpos[self._qsel]
-        return np.maximum(-v, self._g_lower - gq), np.minimum(v, self._g_upper - gq)
+        return (
+            np.maximum(self._minus_v_dt, self._g_lower - gq),
+            np.minimum(self._v_dt, self._g_upper - gq),
+        )
 
     def bounds(self, configuration: mink.Configuration, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Variable bounds on arm displacements from the box-shaped limits [rad].
@@ -112,7 +119,7 @@ class ArmQPBuilder:
             rows = [task.compute_qp_residual(configuration)[1].shape[0] for task in self.tasks]
             self._W = np.empty((sum(rows), self.robot.n_arm))
             self._e = np.empty(sum(rows))
-            self._rows = np.cumsum([0, *rows])
+            self._rows = [int(x) for x in np.cumsum([0, *rows])]
         W, e, r = self._W, self._e, self._rows
         mu = self.damping
         for i, task in enumerate(self.tasks):

@@ -13,12 +13,12 @@ from mink import SE3
 
 from tasks.acceleration_limit import braking_speed
 from tasks.collision import NEAR_COLLISION_SPEEDS, NEAR_DISTANCE, SPEED_CAP_DISTANCE
-from tasks.rotations import mat_to_quat, quat_error
+from tasks.rotations import mat_to_quat, quat_angle
 from tasks.twist_target import Leash, TwistTarget
 
 from .configuration import CachedConfiguration
 from .exceptions import InvalidCommandError, InvalidParameterError
-from .kinematics import JacobianMetrics, jacobian_metrics, tcp_jacobian
+from .kinematics import JacobianMetrics, jacobian_cond, jacobian_metrics, tcp_jacobian
 from .result import StepResult
 from .robot import Robot
 from .singularity import SingularityParams, singularity_scale
@@ -42,7 +42,7 @@ _STATUS_PRIORITY = (
 _RANK = {s: i for i, s in enumerate(_STATUS_PRIORITY)}
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class SolveOutput:
     """What a controller's solve returns for one step."""
 
@@ -343,15 +343,17 @@ class Controller(abc.ABC):
 
     def _cond_after(self, dq_arm: np.ndarray) -> float:
         """Cond of the TCP Jacobian after an arm displacement (a scratch copy of the state)."""
+        model = self.robot.model
         if self._scratch is None:
-            self._scratch = mujoco.MjData(self.robot.model)
-        d = self._scratch
-        d.qpos[:] = self.configuration.q
-        d.qpos[self.robot.qpos_idx] += dq_arm
-        mujoco.mj_kinematics(self.robot.model, d)
-        mujoco.mj_comPos(self.robot.model, d)
-        jac = tcp_jacobian(self.robot.model, d, self.robot.tcp_site_id, self.robot.dof_idx)
-        return jacobian_metrics(jac).cond
+            self._scratch = mujoco.MjData(model)
+            self._scratch_jac = np.empty((6, model.nv))
+        d, jac = self._scratch, self._scratch_jac
+        d.qpos[:] = self.configuration.data.qpos
+        d.qpos[self._qsel] += dq_arm
+        mujoco.mj_kinematics(model, d)
+        mujoco.mj_comPos(model, d)
+        mujoco.mj_jacSite(model, d, jac[:3], jac[3:], self.robot.tcp_site_id)
+        return jacobian_cond(jac[:, self._arm])
 
     def _collision_statuses(
         self, twist: np.ndarray, p_before: np.ndarray, dt: float
@@ -452,7 +454,7 @@ class Controller(abc.ABC):
             statuses.append(Status.AT_JOINT_LIMIT)
         present = [s for s in statuses if s is not None]
         status = min(present, key=_RANK.__getitem__) if present else Status.TRACKING
-        p_tcp, quat_tcp = self.tcp_pose_arrays()
+        data, sid = self.configuration.data, self.robot.tcp_site_id
         target = self.target
         return StepResult(
             q=q,
@@ -462,8 +464,8 @@ class Controller(abc.ABC):
             cond=metrics.cond,
             sigma_min=metrics.sigma_min,
             manipulability=metrics.manipulability,
-            pos_error=mujoco.mju_dist3(target.p, p_tcp),
-            rot_error=mujoco.mju_norm3(quat_error(target.quat, quat_tcp)),
+            pos_error=mujoco.mju_dist3(target.p, data.site_xpos[sid]),
+            rot_error=quat_angle(target.quat, mat_to_quat(data.site_xmat[sid])),
             limit_margin=min_margin,
             vel_ratio=float((np.abs(qdot_arm) * self._inv_v_max).max()),
             solve_time=time.perf_counter() - t0,

@@ -37,6 +37,15 @@ def jacobian_metrics(jac_world: np.ndarray) -> JacobianMetrics:
     return JacobianMetrics(cond, s_min, math.prod(values))
 
 
+def jacobian_cond(jac: np.ndarray) -> float:
+    """cond(J) alone (the look-ahead's test; inf if singular or not finite)."""
+    _, sigma, _, info = lapack.dgesvd(jac, compute_uv=0)
+    s_max, s_min = float(sigma[0]), float(sigma[-1])
+    if info != 0 or not (math.isfinite(s_max) and s_min > 0.0):
+        return float("inf")
+    return s_max / s_min
+
+
 def tcp_jacobian(
     model: mujoco.MjModel,
     data: mujoco.MjData,

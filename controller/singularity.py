@@ -20,10 +20,12 @@ the stretch: p50 1,954). Defaults: lower 80, hard 400, multiplier 2.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from .exceptions import InvalidParameterError
 from .status import Status
@@ -81,15 +83,16 @@ def singularity_scale(
     """
     if cond <= params.lower:
         return 1.0, Status.TRACKING
-    norm = float(np.linalg.norm(twist))
+    norm = math.sqrt(twist @ twist)
     moving_toward = False
     if norm > 0.0:
         step = (params.lookahead / norm) * twist
         # Damped inverse J^T (J J^T + eps I)^-1 (= V diag(s / (s^2 + eps)) U^T, finite at
         # the singularity), by one small solve instead of an SVD.
         jjt = jac @ jac.T
-        jjt.reshape(-1)[:: len(jjt) + 1] += LOOKAHEAD_DAMPING
-        dq = jac.T @ np.linalg.solve(jjt, step)
+        jjt.reshape(-1)[:: len(jjt) + 1] += LOOKAHEAD_DAMPING  # symmetric positive definite
+        _, y, info = lapack.dposv(jjt, step)  # Cholesky
+        dq = jac.T @ (y if info == 0 else np.linalg.solve(jjt, step))
         dq_norm = float(np.linalg.norm(dq))
         if dq_norm > params.max_lookahead_joint_step:
             dq *= params.max_lookahead_joint_step / dq_norm

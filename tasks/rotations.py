@@ -32,6 +32,15 @@ def quat_error(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
     return w
 
 
+def quat_angle(quat_a: np.ndarray, quat_b: np.ndarray) -> float:
+    """Angle [rad] of the rotation between two orientations: ``|quat_error(a, b)|``
+    (the same in either frame, so without the rotation into world axes).
+    """
+    local = np.empty(3)
+    mujoco.mju_subQuat(local, quat_a, quat_b)
+    return mujoco.mju_norm3(local)
+
+
 def quat_from_rotvec(rotvec: np.ndarray) -> np.ndarray:
     """Quaternion wxyz of ``exp(rotvec)``."""
     x, y, z = rotvec.tolist()

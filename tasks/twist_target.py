@@ -9,7 +9,7 @@ import numpy as np
 from mink import SE3
 
 from .exceptions import InvalidParameterError
-from .rotations import quat_error, quat_from_rotvec, quat_mul
+from .rotations import quat_angle, quat_error, quat_from_rotvec, quat_mul
 
 
 @dataclass(frozen=True)
@@ -70,9 +70,9 @@ class TwistTarget:
         if dist > self.leash.max_distance:
             self.p = p_tcp + (self.p - p_tcp) * (self.leash.max_distance / dist)
             pulled = True
-        w_err = quat_error(self.quat, quat_tcp)
-        angle = mujoco.mju_norm3(w_err)
+        angle = quat_angle(self.quat, quat_tcp)
         if angle > self.leash.max_angle:
+            w_err = quat_error(self.quat, quat_tcp)
             self.quat = quat_mul(quat_from_rotvec(w_err * (self.leash.max_angle / angle)), quat_tcp)
             pulled = True
         return pulled

@@ -47,7 +47,7 @@ except ImportError:
 
 from .ab import build_parser as ab_parser  # noqa: E402
 from .ab import make_pair, run_one  # noqa: E402
-from .bench_refs import BareDLS, DrakeDiffIK, PlainMink  # noqa: E402
+from .bench_refs import BareDLS, DrakeDiffIK, FixedWork, PlainMink  # noqa: E402
 from .devices import DeviceCommand  # noqa: E402
 from .scenarios import build_scenarios  # noqa: E402
 from .session import Session  # noqa: E402
@@ -142,6 +142,7 @@ def bench_controllers(robot: Robot, twists, include_reference: bool) -> dict[str
             variants[DRAKE] = DrakeDiffIK(robot)
         variants["ref: mink.solve_ik daqp + metrics"] = MinkSolveIK(robot, "daqp")
         variants["ref: mink.solve_ik osqp (qpsolvers)"] = MinkSolveIK(robot, "osqp")
+        variants[NOISE] = FixedWork(robot)
     out: dict[str, list[np.ndarray]] = {label: [] for label in variants}
     for _ in range(ROUNDS):  # interleaved rounds: machine drift hits every variant alike
         for label, ctrl in variants.items():
@@ -152,6 +153,7 @@ def bench_controllers(robot: Robot, twists, include_reference: bool) -> dict[str
 BARE = "ref: bare closed-form DLS (the lab)"
 MINK = "ref: plain mink.solve_ik daqp"
 DRAKE = "ref: Drake DoDifferentialInverseKinematics"
+NOISE = "ref: fixed work, no IK (machine noise)"
 
 
 def print_table(title: str, results: dict[str, np.ndarray], base: str) -> None:
@@ -189,6 +191,11 @@ def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None
     print("\nTargets (ratio measured in this run; met if <= the bound):")
     for label, ratio, bound in rows:
         print(f"  {'met ' if ratio <= bound else 'MISS'}  {label:<62}{ratio:>7.2f} (<= {bound:g})")
+    if NOISE in med:
+        print(
+            f"  Tail floor here: identical work every step ({med[NOISE]:.0f} us) has p99/median "
+            f"{p99[NOISE] / med[NOISE]:.2f}: the machine's own noise, under every tail ratio."
+        )
 
 
 # -- scaling: one Panda vs two Pandas side by side (MjSpec) -----------------------------

@@ -7,6 +7,10 @@
   ``bench`` extra; Drake's MJCF parser rejects .stl meshes, so the model is stripped of
   meshes first, and the TCP is a fixed frame 0.1034 m along the hand's z).
 
+- :class:`FixedWork`: no IK at all, the same forward kinematics and small matrix
+  products every step: its p99/median is this machine's timing noise (interrupts, the
+  other process on a 2-core VM), the floor under every tail ratio.
+
 Each has ``reset(q)`` and ``step(twist_world, dt)`` like the controllers.
 """
 
@@ -154,3 +158,24 @@ class DrakeDiffIK:
         if result.joint_velocities is not None:
             q = self.plant.GetPositions(self.context) + result.joint_velocities.ravel() * dt
             self.plant.SetPositions(self.context, q)
+
+
+class FixedWork:
+    """Identical work every step (kinematics and ``rounds`` 7x7 products): machine noise."""
+
+    def __init__(self, robot: Robot, rounds: int = 100):
+        self.robot = robot
+        self.data = mujoco.MjData(robot.model)
+        self.rounds = rounds
+        self._m = np.full((7, 7), 0.1)
+
+    def reset(self, q: np.ndarray) -> None:
+        """Set the configuration (the work does not depend on it)."""
+        self.data.qpos[:] = q
+
+    def step(self, twist: np.ndarray, dt: float) -> None:
+        """The same computation as every other step."""
+        mujoco.mj_kinematics(self.robot.model, self.data)
+        m = self._m
+        for _ in range(self.rounds):
+            m @ m

@@ -1,8 +1,9 @@
 import mujoco
 import numpy as np
+import pytest
 from mink import SO3
 
-from controller.kinematics import jacobian_metrics, tcp_jacobian
+from controller.kinematics import jacobian_cond, jacobian_metrics, tcp_jacobian
 
 
 def _fk(robot, data, q):
@@ -43,3 +44,15 @@ def test_metrics_against_closed_forms():
     singular = jac.copy()
     singular[5] = singular[4]
     assert jacobian_metrics(singular).cond > 1e12
+
+
+def test_jacobian_cond_is_the_metrics_cond():
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        jac = rng.normal(size=(6, 7))
+        assert jacobian_cond(jac) == pytest.approx(jacobian_metrics(jac).cond, rel=1e-12)
+        assert jacobian_cond(jac) == pytest.approx(np.linalg.cond(jac), rel=1e-10)
+    singular = rng.normal(size=(6, 7))
+    singular[5] = 0.0
+    assert jacobian_cond(singular) == float("inf")
+    assert jacobian_cond(np.full((6, 7), np.nan)) == float("inf")
