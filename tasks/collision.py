@@ -52,6 +52,11 @@ NEAR_COLLISION_SPEEDS = (0.25, 0.6)
 SPEED_CAP_DISTANCE = 0.10
 """Closer than this [m] the command is capped to NEAR_COLLISION_SPEEDS."""
 """Closer than this [m] the step status says "near collision"."""
+CERTIFY_RANGE = 0.05
+"""How far beyond the detection distance [m] a full evaluation measures, so that the
+next steps can be certified out of range without one (see :class:`CollisionLimit`)."""
+DISTANCE_TOLERANCE = 1e-6
+"""Allowance for mj_geomDistance's numerical error in a certificate [m]."""
 
 
 _NO_PAIRS = np.zeros(0, dtype=int)
@@ -81,11 +86,17 @@ class GeomMotion:
         """The configuration the estimate is for (its bytes: a cheap exact comparison)."""
         self._squared = np.zeros(len(self.geoms))
         """Per geom: the squared change of its row over the last step."""
+        self.updates = 0
+        """Configurations estimated since the last reset (the first has no motion)."""
+        self.epoch = 0
+        """Resets so far."""
 
     def reset(self) -> None:
         """Forget the previous positions (after a jump in configuration)."""
         self._prev = None
         self._q_prev = b""
+        self.updates = 0
+        self.epoch += 1
 
     def index(self, geoms: np.ndarray) -> np.ndarray:
         """Rows of ``geoms`` in this estimate."""
@@ -111,6 +122,7 @@ class GeomMotion:
             self._prev = state.copy()
             self._squared[:] = 0.0
         self._q_prev = configuration.data.qpos.tobytes()
+        self.updates += 1
 
 
 class CollisionLimit(mink.CollisionAvoidanceLimit):
@@ -124,6 +136,16 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     detection distance grows with the arm's speed (``set_speed``), so a fast approach
     is seen while it can still stop smoothly. It records the smallest distance among
     the pairs in range (``min_distance`` [m], inf if none).
+
+    Certified skips: a full evaluation measures every pair out to ``CERTIFY_RANGE`` past
+    the detection distance, which gives a lower bound on the smallest distance over all
+    pairs (the nearest measured, or the range: a pair the broadphase drops at that margin
+    is farther). While the arm moves, each new configuration lowers the bound by how far
+    the pair distances can have changed: sqrt(2) x the geom speed bound x dt (a point of
+    a geom moves at most |dc| + r |dR| <= 2 sqrt(S) of its motion row S, a pair distance
+    changes by at most the sum over its two geoms). While the bound stays at or above
+    the detection distance, no pair can be in range: the step returns no rows without a
+    broadphase or a distance query, the same rows a full evaluation would return.
     """
 
     min_distance: float = float("inf")
@@ -139,6 +161,15 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     motion: GeomMotion | None = None
     """The speed estimate of this limit's geoms (shared by the limits of one robot)."""
     _motion_rows: np.ndarray | None = None
+    certify: bool = True
+    """Skip the evaluation on steps certified out of range (False: always evaluate)."""
+    skipped: int = 0
+    """Evaluations skipped by a certificate."""
+    _bound: float = -math.inf
+    """Lower bound on the smallest pair distance at the current configuration [m]."""
+    _seen: tuple[int, int] = (-1, -1)
+    """(epoch, updates) of the motion estimate when the bound was last brought forward."""
+    _speed: float = 0.0
 
     def geoms(self) -> np.ndarray:
         """The geoms of this limit's pairs (sorted, unique)."""
@@ -151,15 +182,29 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         if self._motion_rows is None:
             self._motion_rows = self.motion.index(self.geoms())
         speed = self.motion.speed(configuration, dt, self._motion_rows)
+        self._speed = speed
         stop = speed * speed / (2.0 * self.braking_deceleration)
         self.collision_detection_distance = self.base_detection_distance + stop + 2.0 * speed * dt
 
-    def _broadphase_survivors(self, data: mujoco.MjData) -> np.ndarray:
+    def _bring_bound_forward(self, dt: float) -> None:
+        """Lower the bound by the motion to this configuration (once per configuration;
+        unknown after a reset of the motion estimate or a configuration not seen).
+        """
+        seen = (self.motion.epoch, self.motion.updates)
+        if seen == (self._seen[0], self._seen[1] + 1):
+            self._bound -= math.sqrt(2.0) * self._speed * dt
+        elif seen != self._seen:
+            self._bound = -math.inf
+        self._seen = seen
+
+    def _broadphase_survivors(self, data: mujoco.MjData, margin: float | None = None) -> np.ndarray:
         """The broadphase of mink's limit (bounding spheres, planes by signed distance;
         the same survivors) in fewer numpy calls: in-place products and row sums
         instead of einsum, the plane normals as a view, no concatenation of one part.
+        ``margin`` [m]: the detection distance by default.
         """
-        margin = self.collision_detection_distance
+        if margin is None:
+            margin = self.collision_detection_distance
         xpos = data.geom_xpos
         parts = [self._keep_idx] if self._keep_idx.size else []
         if self._ss_idx.size:
@@ -180,6 +225,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """Forget the previous geom positions (after a jump in configuration)."""
         if self.motion is not None:
             self.motion.reset()
+        self._bound = -math.inf
 
     def compute_qp_inequalities(
         self, configuration: mink.Configuration, dt: float
@@ -193,14 +239,25 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         pairs out of range.
         """
         self._update_detection_distance(configuration, dt)
-        model, data = self.model, configuration.data
         distmax = self.collision_detection_distance
+        if self.certify:
+            self._bring_bound_forward(dt)
+            if self._bound - DISTANCE_TOLERANCE >= distmax:  # no pair can be in range
+                self.skipped += 1
+                self.active_pairs = _NO_PAIRS
+                self.min_distance = float("inf")
+                return _NO_ROWS
+        reach = distmax + CERTIFY_RANGE if self.certify else distmax
+        model, data = self.model, configuration.data
         fromto, normal, jac1, jac2 = self._fromto, self._normal, self._jac1, self._jac2
         rows, distances, pairs = [], [], []
-        for idx in self._broadphase_survivors(data):
+        nearest = reach  # a pair the broadphase drops at this margin is farther
+        for idx in self._broadphase_survivors(data, reach):
             geom1, geom2 = self.geom_id_pairs[idx]
-            dist = mujoco.mj_geomDistance(model, data, geom1, geom2, distmax, fromto)
-            if abs(dist - distmax) < 1e-12:
+            # Exact below ``reach`` (bit-identical to a query capped at distmax), else reach.
+            dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, fromto)
+            nearest = min(nearest, dist)
+            if dist >= distmax - 1e-12:
                 continue  # out of range
             row = compute_contact_normal_jacobian(
                 model, data, geom1, geom2, fromto, normal, jac1, jac2
@@ -208,6 +265,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             rows.append(-row if dist >= 0 else row)
             distances.append(dist)
             pairs.append(idx)
+        self._bound = nearest
         if not rows:
             self.active_pairs = _NO_PAIRS
             self.min_distance = float("inf")

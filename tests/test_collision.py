@@ -11,6 +11,7 @@ from tasks.collision import (
     CollisionLimit,
     make_collision_limits,
 )
+from teleop.scenarios import build_scenarios
 
 DT = 1 / 60
 
@@ -126,3 +127,40 @@ def test_broadphase_keeps_exactly_minks_survivors(panda):
             np.testing.assert_array_equal(ours, theirs)
             kept += len(ours)
     assert kept > 0
+
+
+@pytest.mark.parametrize("scenario", ["stretch", "floor", "random"])
+def test_certified_skips_change_nothing(panda, scenario):
+    """Steps certified out of range skip the broadphase and distance queries: the same
+    steps, bit for bit, as evaluating every step, through approaches to the floor and
+    the self-collision pairs (rows do occur), and most evaluations skipped in free space.
+    """
+    twists = [t.twist for t in build_scenarios(60.0, panda)[scenario]().ticks][:3000]
+    certified, reference = QPController(panda), QPController(panda)
+    for limit in reference.collision_limits:
+        limit.certify = False
+    rows = 0
+    for twist in twists:
+        a, b = certified.step(twist, 1 / 60), reference.step(twist, 1 / 60)
+        assert np.array_equal(a.q, b.q) and a.status == b.status
+        rows += sum(len(limit.active_pairs) for limit in certified.collision_limits)
+    assert rows > 0
+    skipped = sum(limit.skipped for limit in certified.collision_limits)
+    assert skipped > (0.1 if scenario == "floor" else 0.3) * 2 * len(twists)
+    assert all(limit.skipped == 0 for limit in reference.collision_limits)
+
+
+def test_a_reset_voids_the_certificate(panda):
+    """After skipping in free space, a jump to just above the floor is evaluated at once
+    (the certificate does not survive a reset of the configuration)."""
+    ctrl = QPController(panda)
+    for _ in range(30):
+        ctrl.step(np.zeros(6), 1 / 60)
+    assert all(limit.skipped > 0 for limit in ctrl.collision_limits)
+    low = QPController(panda)
+    for _ in range(300):  # down until the floor stops it
+        low.step(np.array([0.0, 0.0, -0.15, 0.0, 0.0, 0.0]), DT)
+    ctrl.reset(low.q)
+    ctrl.step(np.array([0.0, 0.0, -0.1, 0.0, 0.0, 0.0]), 1 / 60)
+    floor = [lim for lim in ctrl.collision_limits if lim.min_distance < 0.1]
+    assert floor, [lim.min_distance for lim in ctrl.collision_limits]
