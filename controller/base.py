@@ -112,7 +112,7 @@ class Controller(abc.ABC):
         self._jac_full = np.empty((6, robot.model.nv))
         self._unavailable = np.zeros((0, 3))
         """World axes of the rotations the arm cannot make at this pose (fewer than 6 joints)."""
-        self._inv_v_max = 1.0 / robot.v_max
+        self._inv_v_max = (1.0 / robot.v_max).tolist()
         self._underactuated = robot.n_arm < 6
         self._a_cartesian_max = robot.spec.a_cartesian_max
         self._arm = robot.dof_sel
@@ -326,7 +326,7 @@ class Controller(abc.ABC):
         """
         cond = metrics.cond
         stop = self._stopping_displacement(dt)
-        if np.any(stop):
+        if stop.any():
             cond = max(cond, self._cond_after(stop))
         if cond <= self.singularity.lower:
             return 1.0, None
@@ -445,7 +445,7 @@ class Controller(abc.ABC):
         q = self.configuration.data.qpos.copy()
         q_arm = q[self._qsel]
         margins = np.minimum(q_arm - robot.q_min, robot.q_max - q_arm)
-        min_margin = float(margins.min())
+        min_margin = min(margins.tolist())  # seven floats: plain Python is fastest
         limited: tuple[str, ...] = ()
         if min_margin < self.limit_tolerance:
             limited = tuple(
@@ -467,7 +467,9 @@ class Controller(abc.ABC):
             pos_error=mujoco.mju_dist3(target.p, data.site_xpos[sid]),
             rot_error=quat_angle(target.quat, mat_to_quat(data.site_xmat[sid])),
             limit_margin=min_margin,
-            vel_ratio=float((np.abs(qdot_arm) * self._inv_v_max).max()),
+            vel_ratio=max(
+                [abs(v) * w for v, w in zip(qdot_arm.tolist(), self._inv_v_max, strict=True)]
+            ),
             solve_time=time.perf_counter() - t0,
             twist_applied=twist,
             command_clipped=clipped,

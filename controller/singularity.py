@@ -93,7 +93,7 @@ def singularity_scale(
         jjt.reshape(-1)[:: len(jjt) + 1] += LOOKAHEAD_DAMPING  # symmetric positive definite
         _, y, info = lapack.dposv(jjt, step)  # Cholesky
         dq = jac.T @ (y if info == 0 else np.linalg.solve(jjt, step))
-        dq_norm = float(np.linalg.norm(dq))
+        dq_norm = math.sqrt(dq @ dq)
         if dq_norm > params.max_lookahead_joint_step:
             dq *= params.max_lookahead_joint_step / dq_norm
         moving_toward = cond_after(dq) > (cond if cond_now is None else cond_now)

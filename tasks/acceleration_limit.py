@@ -73,6 +73,10 @@ class AccelerationLimit(mink.Limit):
         self.indices = robot.dof_idx.copy()
         self.indices.setflags(write=False)
         self.qpos_idx = robot.qpos_idx
+        idx = np.asarray(robot.qpos_idx)
+        contiguous = len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx)))
+        self._qsel = slice(int(idx[0]), int(idx[0]) + len(idx)) if contiguous else idx
+        """The arm's qpos entries: a slice (a view, no copy) when contiguous."""
         self.a_max = robot.a_max.copy()
         self.v_max = robot.v_max.copy()
         self.q_min, self.q_max = robot.q_min, robot.q_max
@@ -100,9 +104,10 @@ class AccelerationLimit(mink.Limit):
         acceleration it took; without ``dt`` the arm is taken to be unaccelerated).
         """
         qdot_arm = np.array(qdot_arm, dtype=float)
-        self.qddot_prev = (
-            np.zeros(len(qdot_arm)) if dt is None else (qdot_arm - self.qdot_prev) / dt
-        )
+        if self.j_max is not None:  # only the jerk bound reads it
+            self.qddot_prev = (
+                np.zeros(len(qdot_arm)) if dt is None else (qdot_arm - self.qdot_prev) / dt
+            )
         self.qdot_prev = qdot_arm
 
     def box_bounds(
@@ -123,9 +128,10 @@ class AccelerationLimit(mink.Limit):
                 if self.max_stopping_distance is None
                 else braking_speed(np.full(len(v), self.max_stopping_distance), self.a_max, dt)
             )
-        q = configuration.q[self.qpos_idx]
+            self._dv = self.a_max * dt
+        q = configuration.data.qpos[self._qsel]
         gaps = self.braking_margin * (self._gap_max - np.concatenate([q, -q]))  # to upper, to lower
-        dv = self.a_max * dt
+        dv = self._dv
         v_hi = self.qdot_prev + dv
         v_lo = self.qdot_prev - dv
         if gaps.min() < self._braking_range:  # some joint could not stop from full speed

@@ -117,7 +117,7 @@ class GeomMotion:
             change = np.subtract(state, self._prev, out=self._change)
             np.multiply(change, change, out=change)
             change.sum(axis=1, out=self._squared)
-            self._prev[:] = state
+            self._prev, self._state = state, self._prev  # this state is the next one's previous
         else:
             self._prev = state.copy()
             self._squared[:] = 0.0
