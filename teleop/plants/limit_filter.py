@@ -18,9 +18,14 @@ from tasks.acceleration_limit import AccelerationLimit
 
 @dataclass
 class _Joints:
-    """What ``AccelerationLimit.box_bounds`` reads of a configuration."""
+    """What ``AccelerationLimit.box_bounds`` reads of a configuration: ``data.qpos``."""
 
-    q: np.ndarray
+    qpos: np.ndarray
+
+    @property
+    def data(self) -> _Joints:
+        """Itself, in the place of a configuration's ``MjData``."""
+        return self
 
 
 class LimitFilter:
