@@ -117,17 +117,23 @@ def test_connection_lost_mid_session_stops_with_outputs(tmp_path):
     assert "Traceback" not in err
 
 
-def test_sigterm_brings_the_arm_to_rest_before_exit(tmp_path):
-    with FrankySim("127.0.0.13") as sim:
+@pytest.mark.parametrize(
+    ("host", "sig", "code"),
+    [("127.0.0.13", signal.SIGTERM, 143), ("127.0.0.16", signal.SIGINT, 130)],
+    ids=["sigterm", "ctrl-c"],
+)
+def test_a_signal_brings_the_arm_to_rest_before_exit(tmp_path, host, sig, code):
+    """SIGTERM and Ctrl-C (SIGINT) mid-motion: the stop motion is joined, then exit."""
+    with FrankySim(host) as sim:
         time.sleep(0.2)
-        proc = start_circle("127.0.0.13", tmp_path)
+        proc = start_circle(host, tmp_path)
         wait_for_motion(sim)  # in the circle: the arm is moving
         time.sleep(0.3)
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sig)
         out, err = proc.communicate(timeout=60)
         exited = time.monotonic()
         wall, _, _, dq = sim.recording.arrays()
-    assert proc.returncode == 143, (out, err)
+    assert proc.returncode == code, (out, err)
     before_exit = dq[wall <= exited][-50:]
     # At rest when the process exited (joint 7 rings at about +-0.08 rad/s in franky-sim's
     # own idle hold, with or without a client: the simulator's, not a command).
