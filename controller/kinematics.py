@@ -26,11 +26,21 @@ class JacobianMetrics(NamedTuple):
     """Yoshikawa's measure sqrt(det(J J^T)) = product of singular values."""
 
 
+def _singular_values(jac: np.ndarray) -> list[float] | None:
+    """The singular values of ``jac``, largest first; None if LAPACK fails or one is not
+    finite. A handful of floats: plain Python is faster than numpy on them.
+    """
+    _, sigma, _, info = lapack.dgesvd(jac, compute_uv=0)  # singular values only
+    values = sigma.tolist()
+    if info != 0 or not all(map(math.isfinite, values)):
+        return None
+    return values
+
+
 def jacobian_metrics(jac_world: np.ndarray) -> JacobianMetrics:
     """Compute cond(J), sigma_min and manipulability from one SVD of ``jac_world``."""
-    _, sigma, _, info = lapack.dgesvd(jac_world, compute_uv=0)  # singular values only
-    values = sigma.tolist()  # a handful of floats: plain Python is faster than numpy here
-    if info != 0 or not all(math.isfinite(v) for v in values):
+    values = _singular_values(jac_world)
+    if values is None:
         return JacobianMetrics(float("inf"), 0.0, 0.0)
     s_min = values[-1]
     cond = values[0] / s_min if s_min > 0.0 else float("inf")
@@ -38,12 +48,11 @@ def jacobian_metrics(jac_world: np.ndarray) -> JacobianMetrics:
 
 
 def jacobian_cond(jac: np.ndarray) -> float:
-    """cond(J) alone (the look-ahead's test; inf if singular or not finite)."""
-    _, sigma, _, info = lapack.dgesvd(jac, compute_uv=0)
-    s_max, s_min = float(sigma[0]), float(sigma[-1])
-    if info != 0 or not (math.isfinite(s_max) and s_min > 0.0):
+    """cond(J) alone, as ``jacobian_metrics`` computes it (the look-ahead's test)."""
+    values = _singular_values(jac)
+    if values is None or values[-1] <= 0.0:
         return float("inf")
-    return s_max / s_min
+    return values[0] / values[-1]
 
 
 def tcp_jacobian(

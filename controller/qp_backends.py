@@ -108,6 +108,8 @@ class OsqpBackend(QPBackend):
         self._x: np.ndarray | None = None
         self._cold: set[tuple[int, int]] = set()
         """Solvers whose next solve starts cold (after a reset)."""
+        self._p_rows = self._p_cols = np.zeros(0, dtype=int)
+        """CSC order of the Hessian's upper triangle (for the variable count set up)."""
         self.setups = 0
 
     def reset(self) -> None:
@@ -118,7 +120,7 @@ class OsqpBackend(QPBackend):
         self._last = self._x = None
 
     def _setup(self, qp: ArmQP, n: int, m: int) -> _OsqpProblem:
-        if not hasattr(self, "_p_rows") or len(self._p_rows) != n * (n + 1) // 2:
+        if len(self._p_rows) != n * (n + 1) // 2:
             rows, cols = np.triu_indices(n)
             order = np.lexsort((rows, cols))  # CSC order: by column, then row
             self._p_rows, self._p_cols = rows[order], cols[order]

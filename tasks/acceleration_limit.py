@@ -73,10 +73,7 @@ class AccelerationLimit(mink.Limit):
         self.indices = robot.dof_idx.copy()
         self.indices.setflags(write=False)
         self.qpos_idx = robot.qpos_idx
-        idx = np.asarray(robot.qpos_idx)
-        contiguous = len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx)))
-        self._qsel = slice(int(idx[0]), int(idx[0]) + len(idx)) if contiguous else idx
-        """The arm's qpos entries: a slice (a view, no copy) when contiguous."""
+        self._qsel = robot.qpos_sel
         self.a_max = robot.a_max.copy()
         self.v_max = robot.v_max.copy()
         self.q_min, self.q_max = robot.q_min, robot.q_max

@@ -23,6 +23,8 @@ class Arm(Protocol):
     arm_joints: tuple[str, ...]
     qpos_idx: np.ndarray
     """qpos addresses of the arm joints."""
+    qpos_sel: slice | np.ndarray
+    """The same, as a slice (a view, no copy) when contiguous."""
     dof_idx: np.ndarray
     """dof (qvel) addresses of the arm joints."""
     q_home: np.ndarray
