@@ -23,6 +23,10 @@ from .keymap import Action, Speeds
 from .plants import KinematicPlant, Plant, TrackingFault
 from .session_log import SessionLog
 
+MIN_CLOCK_STEP = 0.001
+"""Shortest step on a plant's clock [s] (libfranka's cycle): a clock that did not move
+still gets a valid step."""
+
 
 @dataclass
 class SessionState:
@@ -89,6 +93,8 @@ class Session:
             ctrl.reset(q_start)
             if self.plant.is_real and hasattr(ctrl, "set_posture_target"):
                 ctrl.set_posture_target(q_start)
+        self._clock_last: float | None = None
+        """The plant's clock at the last tick [s] (None: none yet, or no clock)."""
         self.max_deviation = 0.0
         """Largest measured-vs-reference arm joint deviation so far [rad]."""
         lag_ticks = 1 + int(np.ceil(self.plant.tracking_lag / self.dt - 1e-9))
@@ -195,18 +201,19 @@ class Session:
         if s.homing and np.any(twist != 0.0):
             s.homing = False  # any motion command takes over
         ctrl = self.controller
-        finger = self.plant.move_gripper(s.gripper_closed, self.dt)
+        dt = self._step_dt()
+        finger = self.plant.move_gripper(s.gripper_closed, dt)
         if (
             len(self.robot.gripper_qpos_idx)
             and abs(ctrl.q[self.robot.gripper_qpos_idx[0]] - finger) > 1e-12
         ):
             ctrl.set_gripper(finger)
         if s.homing:
-            r = ctrl.move_toward(self.robot.q_home, self.dt)
+            r = ctrl.move_toward(self.robot.q_home, dt)
             s.homing = r.status is Status.HOMING
         else:
-            r = ctrl.step(twist if cmd.fresh else None, self.dt)
-        self.plant.apply(r.q, r.qdot, self.dt, s.gripper_closed)
+            r = ctrl.step(twist if cmd.fresh else None, dt)
+        self.plant.apply(r.q, r.qdot, dt, s.gripper_closed)
         if self.episodes is not None:
             self.episodes.success_now = self.episodes.scene.success(
                 self.plant.model, self.plant.data, s.gripper_closed
@@ -214,9 +221,29 @@ class Session:
             s.task_status = self.episodes.status_text()
         self._log(r, cmd, twist)
         self._check_tracking(r)
-        self.t += self.dt
+        self.t += dt
         self.last = r
         return r
+
+    def _step_dt(self) -> float:
+        """The step of this tick [s]: ``dt``, or on a plant with its own clock the time
+        that passed on it since the last tick (at least one 1 kHz cycle, at most the
+        plant's ``max_step``).
+
+        A loop slower than its rate (the viewer in software GL: 15-17 Hz under Xvfb)
+        would otherwise plan dt of motion per tick while the arm moved for the whole
+        tick, and a simulator starved of CPU (franky-sim beside that viewer on 2 cores:
+        17 ms of its time in 65 ms) would fall behind a reference planned on the wall
+        clock: both ended in a tracking fault on franky-sim.
+        """
+        now = self.plant.clock()
+        if now is None:
+            return self.dt
+        last, self._clock_last = self._clock_last, now
+        if last is None:
+            return self.dt
+        dt = max(now - last, MIN_CLOCK_STEP)
+        return dt if self.plant.max_step is None else min(dt, self.plant.max_step)
 
     def _check_tracking(self, r: StepResult) -> None:
         """Closed loop on the measured state: a TrackingFault past the plant's threshold.

@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 
+from teleop.robot_check import FrankySim
 from teleop.session_log import load_log
 
 pytestmark = pytest.mark.display
@@ -123,6 +124,32 @@ def test_keys_move_the_arm_and_esc_writes_everything(xdisplay, tmp_path):
     # The loop ran at its 60 Hz on the wall clock (a real rate limiter, not free-running).
     rate = 1.0 / np.median(np.diff(log.arrays["wall"]))
     assert 45.0 < rate < 63.0, f"loop ran at {rate:.1f} Hz"
+
+
+def test_keys_fly_franky_sim_and_esc_brings_the_arm_to_rest(xdisplay, tmp_path):
+    """The keyboard in the viewer flying the FR3 on franky-sim: W moves the arm along x,
+    Esc ends the session with the stop motion joined (the arm at rest when it exits)."""
+    with FrankySim("127.0.0.17") as sim:
+        time.sleep(0.2)
+        app = App(xdisplay, tmp_path, "--robot", "fr3", "--plant", "franky", "--host",
+                  "127.0.0.17", "--no-realtime")  # fmt: skip
+        app.xdo("keydown", "w")
+        time.sleep(1.0)
+        app.xdo("key", "Escape")  # with W still held: the arm is moving
+        code, out, err = app.finish()
+        exited = time.monotonic()
+        app.xdo("keyup", "w", check=False)
+        wall, _, _, dq = sim.recording.arrays()
+    assert code == 0 and "Session ended: esc" in out, err
+    log = load_log(app.log)
+    assert log.meta["plant"] == "franky"
+    moved = log.arrays["tcp_pos"][-1] - log.arrays["tcp_pos"][0]
+    # W: +x. franky-sim beside the software-GL viewer runs at ~1/4 of real time, and the
+    # loop plans on its clock: 2.7 cm measured for 1 s of wall time.
+    assert moved[0] > 0.01 and abs(moved[1]) < 0.3 * moved[0], moved
+    assert np.abs(dq).max() > 0.05  # franky-sim's arm moved
+    # At rest when the process exited (joint 7 rings in franky-sim's servo).
+    assert np.abs(dq[wall <= exited][-50:, :6]).max() < 1e-2
 
 
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])

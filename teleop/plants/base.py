@@ -49,6 +49,9 @@ class Plant(abc.ABC):
     is_real: bool = False
     """True for hardware (and its network twins): the session starts from the measured
     state and brings the arm to rest before it exits."""
+    max_step: float | None = None
+    """Longest step [s] one command can cover on a plant with a clock (how long the arm
+    keeps moving on it); None: no bound beyond the controller's."""
 
     def __init__(self, robot: Robot):
         self.robot = robot

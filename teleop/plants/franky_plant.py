@@ -71,6 +71,7 @@ class FrankyPlant(Plant):
         self.realtime = realtime
         self.filter = LimitFilter(robot) if limit_filter else None
         self.hold = hold
+        self.max_step = hold  # past it the motion has ended and franky stops the arm
         self.feedback_gain = feedback_gain
         """[1/s]: the velocity sent is the reference's plus this times the position error
         (reference minus measured, both at the time of the last reading), so the arm
