@@ -3,7 +3,8 @@
 - ``daqp``: DAQP called directly (bounds as simple bounds).
 - ``osqp``: one persistent ``osqp.OSQP`` per controller: the sparsity pattern fixed
   at setup, only values and bounds updated each step, warm-started from the last
-  solution (through qpsolvers OSQP would be rebuilt every call).
+  solution (through qpsolvers OSQP would be rebuilt every call). Each step calls the
+  set-up object's compiled solver directly (see :class:`OsqpBackend`).
 - any other qpsolvers backend name (quadprog, proxqp, ...): through ``qpsolvers.solve_qp``.
 
 Every backend returns the minimiser or None; solver exceptions become None.
@@ -22,6 +23,9 @@ from scipy import sparse
 
 from .arm_qp import ArmQP
 from .exceptions import InvalidParameterError
+
+OSQP_INFTY = 1e30
+"""OSQP's infinity: bounds beyond it are clipped to it (as ``OSQP.update`` does)."""
 
 OSQP_SETTINGS = {
     "eps_abs": 1e-7,
@@ -82,10 +86,14 @@ class _OsqpProblem:
     """One set-up OSQP solver for a given row count, with its CSC value orders."""
 
     solver: osqp.OSQP
+    compiled: object
+    """The solver's compiled core (osqp >= 1: ``OSQP._solver``, an ``OSQPSolver``)."""
     a_rows: np.ndarray
     a_cols: np.ndarray
     A: np.ndarray
     """Dense [I; G] buffer the values are read from."""
+    Ax: np.ndarray
+    """``A``'s values in CSC order (constant while there are no G rows)."""
 
 
 class OsqpBackend(QPBackend):
@@ -97,6 +105,14 @@ class OsqpBackend(QPBackend):
     was the osqp variant's p99 of ~1.1 ms; one solver padded to the largest count made
     every solve slower). A switch between solvers warm-starts the new one from the last
     solution.
+
+    Per step the backend calls the set-up solver's compiled core (``update_data_vec``,
+    ``update_data_mat``, ``solve``, ``solution.x``, ``info.status_val``), the calls
+    ``OSQP.update`` and ``OSQP.solve`` make, without their Python bookkeeping (the
+    caches for OSQP's derivatives, a namespace of every info field, per call): 13 us of
+    a 35 us solve on the Panda, for the same iterates (bit-identical steps). ``A``'s values
+    are sent every step even without collision rows: OSQP rescales ``P`` and ``A``
+    together on an update.
     """
 
     name = "osqp"
@@ -131,19 +147,25 @@ class OsqpBackend(QPBackend):
         A = sparse.csc_matrix(np.vstack([np.eye(n), np.ones((m, n))]))
         a_rows, a_cols = A.nonzero()
         a_order = np.lexsort((a_rows, a_cols))
-        problem = _OsqpProblem(
-            osqp.OSQP(), a_rows[a_order], a_cols[a_order], np.vstack([np.eye(n), np.zeros((m, n))])
-        )
+        solver = osqp.OSQP()
         lower, upper = self._bounds(qp)
-        problem.solver.setup(P, qp.c, A, lower, upper, **self.settings)
+        solver.setup(P, qp.c, A, lower, upper, **self.settings)
         self.setups += 1
-        return problem
+        a_rows, a_cols = a_rows[a_order], a_cols[a_order]
+        A_dense = np.vstack([np.eye(n), np.zeros((m, n))])
+        return _OsqpProblem(
+            solver, solver._solver, a_rows, a_cols, A_dense, A_dense[a_rows, a_cols]
+        )
 
     @staticmethod
     def _bounds(qp: ArmQP) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) of ``[x; G x]``, clipped to OSQP's infinity."""
         if qp.G is None:
-            return qp.lb, qp.ub
-        return (np.concatenate([qp.lb, np.full(len(qp.h), -np.inf)]), np.concatenate([qp.ub, qp.h]))
+            lower, upper = qp.lb, qp.ub
+        else:
+            lower = np.concatenate([qp.lb, np.full(len(qp.h), -np.inf)])
+            upper = np.concatenate([qp.ub, qp.h])
+        return np.maximum(lower, -OSQP_INFTY), np.minimum(upper, OSQP_INFTY)
 
     def _solve(self, qp: ArmQP) -> np.ndarray | None:
         n = len(qp.c)
@@ -151,15 +173,14 @@ class OsqpBackend(QPBackend):
         problem = self._problems.get(key)
         if problem is None:
             problem = self._problems[key] = self._setup(qp, *key)
+        compiled = problem.compiled
+        lower, upper = self._bounds(qp)
+        compiled.update_data_vec(q=qp.c, l=lower, u=upper)
         if key[1]:
             problem.A[n:] = qp.G
-        lower, upper = self._bounds(qp)
-        problem.solver.update(
-            Px=qp.H[self._p_rows, self._p_cols],
-            q=qp.c,
-            Ax=problem.A[problem.a_rows, problem.a_cols],
-            l=lower,
-            u=upper,
+            problem.Ax = problem.A[problem.a_rows, problem.a_cols]
+        compiled.update_data_mat(
+            P_x=qp.H[self._p_rows, self._p_cols], P_i=None, A_x=problem.Ax, A_i=None
         )
         if key in self._cold:
             self._cold.discard(key)
@@ -167,14 +188,13 @@ class OsqpBackend(QPBackend):
         elif key != self._last and self._x is not None and len(self._x) == n:
             problem.solver.warm_start(x=self._x)
         self._last = key
-        result = problem.solver.solve(raise_error=False)
-        status = result.info.status_val
-        if status not in (1, 2):  # solved, solved inaccurate
+        compiled.solve()
+        if compiled.info.status_val not in (1, 2):  # solved, solved inaccurate
             problem.solver.warm_start(x=np.zeros(n))
             self._x = None
             return None
-        self._x = result.x
-        return result.x
+        self._x = x = compiled.solution.x
+        return x
 
 
 class QpsolversBackend(QPBackend):
