@@ -22,6 +22,7 @@ from mink.limits.collision_avoidance_limit import compute_contact_normal_jacobia
 
 from .acceleration_limit import braking_speed
 from .arm import Arm
+from .contact_jacobian import ContactRows
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,11 @@ CERTIFY_RANGE = 0.05
 next steps can be certified out of range without one (see :class:`CollisionLimit`)."""
 DISTANCE_TOLERANCE = 1e-6
 """Allowance for mj_geomDistance's numerical error in a certificate [m]."""
+BATCH_MIN_PAIRS = 6
+"""From this many pairs in range on, their rows are built in one batch
+(:class:`~tasks.contact_jacobian.ContactRows`: one ``mj_jac`` per body) instead of
+mink's two ``mj_jac`` per pair (measured on the Panda: 4.7 us per pair against
+about 20 us plus 1 us per pair batched)."""
 
 
 _NO_PAIRS = np.zeros(0, dtype=int)
@@ -146,6 +152,10 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     changes by at most the sum over its two geoms). While the bound stays at or above
     the detection distance, no pair can be in range: the step returns no rows without a
     broadphase or a distance query, the same rows a full evaluation would return.
+
+    Rows: mink's ``compute_contact_normal_jacobian`` for a few pairs in range; from
+    ``BATCH_MIN_PAIRS`` on (a fast arm widens the detection range to every pair) the
+    same rows, up to rounding, from one point Jacobian per body.
     """
 
     min_distance: float = float("inf")
@@ -170,6 +180,16 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     _seen: tuple[int, int] = (-1, -1)
     """(epoch, updates) of the motion estimate when the bound was last brought forward."""
     _speed: float = 0.0
+
+    def __init__(self, model: mujoco.MjModel, *args, **kwargs):
+        super().__init__(model, *args, **kwargs)
+        self._pair_bodies = model.geom_bodyid[np.array(self.geom_id_pairs, dtype=int)].reshape(
+            -1, 2
+        )
+        """Per pair: the bodies of its two geoms."""
+        self._witnesses = np.empty((len(self.geom_id_pairs) + 1, 6))
+        """mj_geomDistance's witness points, one row per pair in range (and a spare)."""
+        self._contact_rows = ContactRows(model, self._pair_bodies.ravel())
 
     def geoms(self) -> np.ndarray:
         """The geoms of this limit's pairs (sorted, unique)."""
@@ -249,35 +269,47 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
                 return _NO_ROWS
         reach = distmax + CERTIFY_RANGE if self.certify else distmax
         model, data = self.model, configuration.data
-        fromto, normal, jac1, jac2 = self._fromto, self._normal, self._jac1, self._jac2
-        rows, distances, pairs = [], [], []
+        witnesses = self._witnesses  # row k: the witness points of the k-th pair in range
+        distances, pairs = [], []
         nearest = reach  # a pair the broadphase drops at this margin is farther
         for idx in self._broadphase_survivors(data, reach):
             geom1, geom2 = self.geom_id_pairs[idx]
             # Exact below ``reach`` (bit-identical to a query capped at distmax), else reach.
-            dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, fromto)
+            dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, witnesses[len(pairs)])
             nearest = min(nearest, dist)
             if dist >= distmax - 1e-12:
                 continue  # out of range
-            row = compute_contact_normal_jacobian(
-                model, data, geom1, geom2, fromto, normal, jac1, jac2
-            )
-            rows.append(-row if dist >= 0 else row)
             distances.append(dist)
             pairs.append(idx)
         self._bound = nearest
-        if not rows:
+        if not pairs:
             self.active_pairs = _NO_PAIRS
             self.min_distance = float("inf")
             return _NO_ROWS
-        self.active_pairs = np.array(pairs, dtype=int)
         dist = np.array(distances)
+        rows = self._rows(data, pairs, witnesses[: len(pairs)])
+        rows[dist >= 0] *= -1.0  # mink's sign: G dq <= h keeps the pair apart
+        self.active_pairs = np.array(pairs, dtype=int)
         self.min_distance = float(dist.min())
         gap = dist - self.minimum_distance_from_collisions + self.margin_slack
         braking = braking_speed(gap, self.braking_deceleration, dt) * dt
         # Inside the (possibly slackened) margin: no further approach (mink's rule).
         h = np.maximum(np.minimum(self.gain * gap, braking), 0.0) + self.bound_relaxation
-        return mink.Constraint(G=np.array(rows), h=h)
+        return mink.Constraint(G=rows, h=h)
+
+    def _rows(self, data: mujoco.MjData, pairs: list[int], witnesses: np.ndarray) -> np.ndarray:
+        """Contact normal Jacobian rows (k, nv) of the pairs at their witness points (k, 6)."""
+        if len(pairs) >= BATCH_MIN_PAIRS:
+            return self._contact_rows.rows(data, self._pair_bodies[pairs], witnesses)
+        model, normal, jac1, jac2 = self.model, self._normal, self._jac1, self._jac2
+        return np.array(
+            [
+                compute_contact_normal_jacobian(
+                    model, data, *self.geom_id_pairs[idx], fromto, normal, jac1, jac2
+                )
+                for idx, fromto in zip(pairs, witnesses, strict=True)
+            ]
+        )
 
 
 def _collision_geoms(model, bodies: tuple[str, ...], meshes_only: bool) -> list[int]:

@@ -77,10 +77,11 @@ def test_limit_works_in_displacement_units(panda):
     G, h = floor_limit.compute_qp_inequalities(conf, DT)
     finite = np.isfinite(h_raw)
     assert finite.any(), "no pair in range"
-    # Our rows are mink's finite rows (the pairs in range), nothing else.
+    # Our rows are mink's finite rows (the pairs in range), nothing else (from
+    # BATCH_MIN_PAIRS pairs on they are built in one batch: equal to rounding).
     pairs = floor_limit.active_pairs
     assert sorted(pairs) == list(np.flatnonzero(finite))
-    np.testing.assert_array_equal(G, G_raw[pairs])
+    np.testing.assert_allclose(G, G_raw[pairs], rtol=0, atol=1e-12)
     gap = h_raw[pairs] * DT / floor_limit.gain  # d - d_min [m]
     assert np.all(h <= floor_limit.gain * gap + 1e-12)
     assert np.all(h >= 0.0)

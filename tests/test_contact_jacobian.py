@@ -1,0 +1,103 @@
+"""Batched contact normal rows against mink's per-pair ``compute_contact_normal_jacobian``."""
+
+import mujoco
+import numpy as np
+import pytest
+from mink.limits.collision_avoidance_limit import compute_contact_normal_jacobian
+
+from controller import QPController
+from tasks.collision import BATCH_MIN_PAIRS, CERTIFY_RANGE
+from tasks.contact_jacobian import ContactRows
+from teleop.bench import stream
+
+
+def _pairs_and_witnesses(limit, data):
+    pairs = np.array(limit.geom_id_pairs, dtype=int)
+    fromto = np.empty((len(pairs), 6))
+    dist = np.array(
+        [
+            mujoco.mj_geomDistance(limit.model, data, g1, g2, 10.0, fromto[k])
+            for k, (g1, g2) in enumerate(pairs)
+        ]
+    )
+    return pairs, fromto, dist
+
+
+@pytest.mark.parametrize("arm", ["panda", "ur5e", "so_arm100"])
+def test_rows_equal_minks_on_random_configurations(arm, request):
+    robot = request.getfixturevalue(arm)
+    ctrl = QPController(robot)
+    model, data = robot.model, ctrl.configuration.data
+    rng = np.random.default_rng(0)
+    normal, jac1, jac2 = np.empty(3), np.empty((3, model.nv)), np.empty((3, model.nv))
+    checked = 0
+    for _ in range(20):
+        q = robot.q_home.copy()
+        q[robot.qpos_idx] = rng.uniform(robot.q_min, robot.q_max)
+        ctrl.configuration.update(q)
+        for limit in ctrl.collision_limits:
+            pairs, fromto, _ = _pairs_and_witnesses(limit, data)
+            bodies = model.geom_bodyid[pairs]
+            ours = ContactRows(model, bodies.ravel()).rows(data, bodies, fromto.copy())
+            theirs = np.array(
+                [
+                    compute_contact_normal_jacobian(model, data, g1, g2, ft, normal, jac1, jac2)
+                    for (g1, g2), ft in zip(pairs, fromto, strict=True)
+                ]
+            )
+            scale = max(1.0, np.abs(theirs).max())
+            np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12 * scale)
+            checked += len(pairs)
+    assert checked > 100
+
+
+def test_coincident_witness_points_take_minks_normal(panda):
+    """mju_normalize3 turns a zero vector into (1, 0, 0); the batch does the same."""
+    ctrl = QPController(panda)
+    model, data = panda.model, ctrl.configuration.data
+    limit = ctrl.collision_limits[0]
+    g1, g2 = limit.geom_id_pairs[0]
+    point = data.geom_xpos[g2].copy()
+    fromto = np.concatenate([point, point])[None, :]
+    bodies = model.geom_bodyid[[[g1, g2]]]
+    ours = ContactRows(model, bodies.ravel()).rows(data, bodies, fromto.copy())
+    normal, jac1, jac2 = np.empty(3), np.empty((3, model.nv)), np.empty((3, model.nv))
+    theirs = compute_contact_normal_jacobian(model, data, g1, g2, fromto[0], normal, jac1, jac2)
+    np.testing.assert_allclose(ours[0], theirs, atol=1e-12)
+    assert np.abs(theirs).max() > 0  # a real row: body 2's x-axis motion
+
+
+def test_a_fast_arm_takes_the_batched_rows_and_they_match_minks(panda):
+    """Fast motion widens the detection range to many pairs at once: the limit then
+    builds its rows in one batch, equal to mink's (at the same witness points) to
+    rounding."""
+    ctrl = QPController(panda)
+    captured = []
+    for limit in ctrl.collision_limits:
+
+        def spy(configuration, dt, limit=limit, compute=limit.compute_qp_inequalities):
+            constraint = compute(configuration, dt)
+            if constraint.G is not None and len(constraint.G) >= BATCH_MIN_PAIRS:
+                reach = limit.collision_detection_distance + CERTIFY_RANGE
+                captured.append(
+                    (limit, configuration.data.qpos.copy(), limit.active_pairs, constraint.G, reach)
+                )
+            return constraint
+
+        limit.compute_qp_inequalities = spy
+    for twist in stream(panda)[:700]:
+        ctrl.step(twist, 1 / 60)
+    assert len(captured) > 5, "the stream never brought many pairs into range"
+    model = panda.model
+    data = mujoco.MjData(model)
+    normal, jac1, jac2 = np.empty(3), np.empty((3, model.nv)), np.empty((3, model.nv))
+    for limit, q, pairs, G, reach in captured:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        for row, idx in zip(G, pairs, strict=True):
+            g1, g2 = limit.geom_id_pairs[idx]
+            fromto = np.empty(6)
+            dist = mujoco.mj_geomDistance(model, data, g1, g2, reach, fromto)
+            ref = compute_contact_normal_jacobian(model, data, g1, g2, fromto, normal, jac1, jac2)
+            np.testing.assert_allclose(row[:], -ref if dist >= 0 else ref, rtol=0, atol=1e-12)
