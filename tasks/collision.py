@@ -53,9 +53,11 @@ NEAR_COLLISION_SPEEDS = (0.25, 0.6)
 SPEED_CAP_DISTANCE = 0.10
 """Closer than this [m] the command is capped to NEAR_COLLISION_SPEEDS."""
 """Closer than this [m] the step status says "near collision"."""
-CERTIFY_RANGE = 0.05
+CERTIFY_RANGE = 0.15
 """How far beyond the detection distance [m] a full evaluation measures, so that the
-next steps can be certified out of range without one (see :class:`CollisionLimit`)."""
+next steps can be certified out of range without one (see :class:`CollisionLimit`).
+Wider: fewer evaluations, each with more distance queries (bench stream, Panda: 5 cm
+skips 84 % of evaluations, 15 cm 89 %, 25 cm 89 %)."""
 DISTANCE_TOLERANCE = 1e-6
 """Allowance for mj_geomDistance's numerical error in a certificate [m]."""
 BATCH_MIN_PAIRS = 6
