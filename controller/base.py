@@ -118,6 +118,8 @@ class Controller(abc.ABC):
         self._arm = robot.dof_sel
         self._qsel = robot.qpos_sel
         self._scratch = None
+        self._quat_tcp = np.empty(4)
+        """Scratch: the TCP orientation at the end of a step (for its error metric)."""
         self.reset(robot.q_home)
 
     # -- state ---------------------------------------------------------------------
@@ -465,7 +467,7 @@ class Controller(abc.ABC):
             sigma_min=metrics.sigma_min,
             manipulability=metrics.manipulability,
             pos_error=mujoco.mju_dist3(target.p, data.site_xpos[sid]),
-            rot_error=quat_angle(target.quat, mat_to_quat(data.site_xmat[sid])),
+            rot_error=quat_angle(target.quat, mat_to_quat(data.site_xmat[sid], self._quat_tcp)),
             limit_margin=min_margin,
             vel_ratio=max(
                 [abs(v) * w for v, w in zip(qdot_arm.tolist(), self._inv_v_max, strict=True)]

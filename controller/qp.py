@@ -218,9 +218,8 @@ class QPController(Controller):
         return jac[:, self._arm], R_world_tcp
 
     def _after_step(self, qdot: np.ndarray) -> None:
-        qdot_arm = qdot[self._arm]
         if self.acceleration_limit is not None:
-            self.acceleration_limit.set_previous_velocity(qdot_arm, self._last_dt)
+            self.acceleration_limit.set_previous_velocity(qdot[self._arm], self._last_dt)
 
     def _stopping_displacement(self, dt: float) -> np.ndarray:
         """Braking distance at the acceleration limits, plus one step of latency [rad]."""
@@ -230,10 +229,11 @@ class QPController(Controller):
         return v * np.abs(v) / (2.0 * self.robot.a_max) + v * dt
 
     def _collision_distance(self) -> tuple[float, float]:
-        if not self.collision_limits:
-            return float("inf"), 0.0
-        nearest = min(self.collision_limits, key=lambda lim: lim.min_distance)
-        return nearest.min_distance, nearest.minimum_distance_from_collisions
+        distance, minimum = float("inf"), 0.0
+        for limit in self.collision_limits:  # the first nearest, as min() would pick
+            if limit.min_distance < distance:
+                distance, minimum = limit.min_distance, limit.minimum_distance_from_collisions
+        return distance, minimum
 
     def _fallback_dq(self, dt: float) -> np.ndarray:
         """Brake within the acceleration limits, inside the position and velocity box."""

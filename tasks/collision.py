@@ -86,10 +86,15 @@ class GeomMotion:
         self.geoms = np.asarray(geoms, dtype=int)
         # |R - R'|_F = 2 sqrt(2) sin(angle / 2): scaled so a row holds r * angle.
         self._rot_scale = (model.geom_rbound[self.geoms] / np.sqrt(2.0))[:, None]
-        self._state = np.empty((len(self.geoms), 12))
-        self._change = np.empty_like(self._state)
-        self._prev: np.ndarray | None = None
-        """Last step's geom positions and radius-scaled orientations (n, 12)."""
+        n = len(self.geoms)
+        # Two state buffers (this step's, last step's) with their column views made once.
+        self._buffers = [np.empty((n, 12)) for _ in range(2)]
+        self._views = [(b, b[:, :3], b[:, 3:]) for b in self._buffers]
+        self._current = 0
+        self._xmat = np.empty((n, 9))
+        self._change = np.empty((n, 12))
+        self._has_prev = False
+        """Whether the other buffer holds last step's geom positions and orientations."""
         self._q_prev = b""
         """The configuration the estimate is for (its bytes: a cheap exact comparison)."""
         self._squared = np.zeros(len(self.geoms))
@@ -101,7 +106,7 @@ class GeomMotion:
 
     def reset(self) -> None:
         """Forget the previous positions (after a jump in configuration)."""
-        self._prev = None
+        self._has_prev = False
         self._q_prev = b""
         self.updates = 0
         self.epoch += 1
@@ -118,17 +123,19 @@ class GeomMotion:
         return 2.0 * math.sqrt(2.0 * float(self._squared[rows].max())) / dt
 
     def _update(self, configuration: mink.Configuration) -> None:
-        data, state = configuration.data, self._state
-        np.take(data.geom_xpos, self.geoms, axis=0, out=state[:, :3])
-        np.multiply(data.geom_xmat[self.geoms], self._rot_scale, out=state[:, 3:])
-        if self._prev is not None:
-            change = np.subtract(state, self._prev, out=self._change)
+        data = configuration.data
+        state, pos, rot = self._views[self._current]
+        data.geom_xpos.take(self.geoms, axis=0, out=pos)
+        data.geom_xmat.take(self.geoms, axis=0, out=self._xmat)
+        np.multiply(self._xmat, self._rot_scale, out=rot)
+        if self._has_prev:
+            change = np.subtract(state, self._buffers[1 - self._current], out=self._change)
             np.multiply(change, change, out=change)
             change.sum(axis=1, out=self._squared)
-            self._prev, self._state = state, self._prev  # this state is the next one's previous
         else:
-            self._prev = state.copy()
             self._squared[:] = 0.0
+        self._has_prev = True
+        self._current = 1 - self._current  # this state is the next one's previous
         self._q_prev = configuration.data.qpos.tobytes()
         self.updates += 1
 
@@ -274,13 +281,16 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         witnesses = self._witnesses  # row k: the witness points of the k-th pair in range
         distances, pairs = [], []
         nearest = reach  # a pair the broadphase drops at this margin is farther
-        for idx in self._broadphase_survivors(data, reach):
-            geom1, geom2 = self.geom_id_pairs[idx]
+        out_of_range = distmax - 1e-12
+        geom_id_pairs = self.geom_id_pairs
+        for idx in self._broadphase_survivors(data, reach).tolist():
+            geom1, geom2 = geom_id_pairs[idx]
             # Exact below ``reach`` (bit-identical to a query capped at distmax), else reach.
             dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, witnesses[len(pairs)])
-            nearest = min(nearest, dist)
-            if dist >= distmax - 1e-12:
-                continue  # out of range
+            if dist < nearest:
+                nearest = dist
+            if dist >= out_of_range:
+                continue
             distances.append(dist)
             pairs.append(idx)
         self._bound = nearest

@@ -12,9 +12,9 @@ import mujoco
 import numpy as np
 
 
-def mat_to_quat(xmat: np.ndarray) -> np.ndarray:
-    """Unit quaternion wxyz of a 3x3 rotation given as 9 row-major values."""
-    quat = np.empty(4)
+def mat_to_quat(xmat: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Unit quaternion wxyz of a 3x3 rotation given as 9 row-major values (into ``out``)."""
+    quat = np.empty(4) if out is None else out
     mujoco.mju_mat2Quat(quat, xmat)
     return quat
 
