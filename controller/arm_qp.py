@@ -131,13 +131,20 @@ class ArmQPBuilder:
         H.reshape(-1)[:: len(H) + 1] += mu  # the diagonal, through a view
         c = -(e @ W)
         lb, ub = self.bounds(configuration, dt)
-        G = h = None
-        if self.row_limits:
-            rows = [lim.compute_qp_inequalities(configuration, dt) for lim in self.row_limits]
-            rows = [r for r in rows if not r.inactive]
-            if rows:
-                G = np.vstack([r.G[:, arm] for r in rows])
-                h = np.concatenate([r.h for r in rows])
-                active = np.isfinite(h)  # rows out of detection range bound nothing
-                G, h = (G[active], h[active]) if active.any() else (None, None)
+        G, h = self.rows(configuration, dt)
         return ArmQP(H, c, lb, ub, G, h)
+
+    def rows(
+        self, configuration: mink.Configuration, dt: float
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The row limits' ``G dq <= h`` on the arm columns (None, None: no row in range)."""
+        if not self.row_limits:
+            return None, None
+        rows = [lim.compute_qp_inequalities(configuration, dt) for lim in self.row_limits]
+        rows = [r for r in rows if not r.inactive]
+        if not rows:
+            return None, None
+        G = np.vstack([r.G[:, self.arm] for r in rows])
+        h = np.concatenate([r.h for r in rows])
+        active = np.isfinite(h)  # rows out of detection range bound nothing
+        return (G[active], h[active]) if active.any() else (None, None)

@@ -6,7 +6,9 @@ limits on). The stream mixes: ordinary keys (0-2 at a time, 0.3-2 s), long pushe
 floor, NaN/inf and absurd (100 m/s) commands, input stalls (no fresh command for
 0.05-0.5 s), and returns home. Counts what must never happen: joint position
 violations beyond 1e-6 rad, velocity and acceleration violations beyond solver
-tolerance, NaN, unhandled exceptions; and what is handled (QP failures -> safe hold).
+tolerance, NaN, unhandled exceptions, contacts (every collision pair measured after
+every step, independently of the controller); and what is handled (QP failures -> safe
+hold).
 Memory: peak RSS at the end of minute 1 vs the end.
 """
 
@@ -18,6 +20,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 
+import mujoco
 import numpy as np
 
 from controller import QPController, Robot, Status, load_robot
@@ -30,6 +33,33 @@ POS_TOL = 1e-6
 """[rad] beyond a position limit counts as a violation."""
 REL_TOL = 1e-6
 """Relative tolerance on the velocity and acceleration limits (solver tolerance)."""
+CLEARANCE_REACH = 0.1
+"""Pairs farther apart than this [m] are not measured exactly by the clearance check."""
+
+
+class Clearance:
+    """The smallest distance [m] over the controller's collision pairs at a configuration,
+    measured on its own ``MjData`` with ``mj_geomDistance``: independent of the limits'
+    bookkeeping (a safe hold builds no QP; their last distance may be steps old).
+    """
+
+    def __init__(self, ctrl: QPController):
+        self.model = ctrl.robot.model
+        self.data = mujoco.MjData(self.model)
+        self.pairs = [tuple(p) for lim in ctrl.collision_limits for p in lim.geom_id_pairs]
+        self._fromto = np.empty(6)
+
+    def __call__(self, q: np.ndarray) -> float:
+        """Smallest pair distance at ``q`` [m] (CLEARANCE_REACH if none is nearer)."""
+        if not self.pairs:
+            return float("inf")
+        model, data = self.model, self.data
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        return min(
+            mujoco.mj_geomDistance(model, data, g1, g2, CLEARANCE_REACH, self._fromto)
+            for g1, g2 in self.pairs
+        )
 
 
 @dataclass
@@ -51,10 +81,13 @@ class SoakCounts:
     margin_relaxations: int = 0
     """Steps an approach used part of a collision margin to keep the acceleration limit."""
     acceleration_relaxations: int = 0
+    collision_brakes: int = 0
+    """Safe holds whose joint brake was bent to keep clear of a collision."""
     min_collision_distance_m: float = float("inf")
-    """Smallest distance of a monitored pair seen (margins: 0.02 floor, 0.015 self)."""
+    """Smallest distance of a monitored pair after any step (margins: 0.02 floor, 0.015
+    self), measured independently of the controller (:class:`Clearance`)."""
     contacts: int = 0
-    """Steps with a monitored pair at distance <= 0 (must be 0)."""
+    """Steps ending with a monitored pair at distance <= 0 (must be 0)."""
     worst_position_violation_rad: float = 0.0
     worst_velocity_ratio: float = 0.0
     worst_acceleration_ratio: float = 0.0
@@ -128,6 +161,7 @@ def soak(
     qdot_prev = np.zeros(robot.n_arm)
     homing = False
     stream = command_stream(seed, rate)
+    clearance = Clearance(ctrl)
     t0 = time.perf_counter()
     for k in range(n_steps):
         twist, home = next(stream)
@@ -155,7 +189,7 @@ def soak(
         counts.qp_failures_handled += r.status is Status.QP_FAILED
         counts.invalid_commands_held += r.status is Status.INVALID_COMMAND
         counts.timeouts += r.status is Status.COMMAND_TIMEOUT
-        distance = min((lim.min_distance for lim in ctrl.collision_limits), default=float("inf"))
+        distance = clearance(r.q)
         counts.min_collision_distance_m = min(counts.min_collision_distance_m, distance)
         counts.contacts += distance <= 0.0
         qdot_prev = qdot
@@ -169,6 +203,7 @@ def soak(
     counts.rss_end_mib = _rss_mib()
     counts.fallback_solves = ctrl.fallback_solves
     counts.margin_relaxations = ctrl.margin_relaxations
+    counts.collision_brakes = ctrl.collision_brakes
     counts.acceleration_relaxations = ctrl.acceleration_relaxations
     if not counts.rss_minute1_mib:
         counts.rss_minute1_mib = counts.rss_end_mib

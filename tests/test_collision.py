@@ -165,3 +165,43 @@ def test_a_reset_voids_the_certificate(panda):
     ctrl.step(np.array([0.0, 0.0, -0.1, 0.0, 0.0, 0.0]), 1 / 60)
     floor = [lim for lim in ctrl.collision_limits if lim.min_distance < 0.1]
     assert floor, [lim.min_distance for lim in ctrl.collision_limits]
+
+
+# Recorded in a 30-minute soak (seed 0, DAQP, at the session start's code): the hand
+# 18 mm above the floor, joints near 2 rad/s, a 0.5 rad/s rotation about z held; the
+# look-ahead halts at the singularity ahead and the hold brakes each joint at its a_max.
+_HALT_Q = [-0.47759832977058037, -1.761579309531335, -1.1794072878842814,
+           -0.16841121173816637, 1.6844775281354505, 3.746491624720611,
+           -2.6828265619564533, 0.04, 0.04]  # fmt: skip
+_HALT_QDOT = [-0.5354448508154755, -0.11477955926690935, -2.1749999999999994,
+              -1.4583333333333313, 1.3409069283148598, 0.0, 0.8184706278593341]  # fmt: skip
+_HALT_TARGET = [-0.43850590250188753, 0.1309163469481798, 0.8844370360660145,
+                -0.09134885225066053, -0.7713077735698047, 0.2199721624026847,
+                0.044336715350844214]  # fmt: skip
+
+
+def test_a_halt_brakes_clear_of_the_floor(panda):
+    """Braking each joint at its own rate bends the path (the slow joints stop first):
+    here the plain joint brake carried the hand 11 mm into the floor. The hold keeps the
+    collision rows, within the acceleration limits, and still comes to rest."""
+    ctrl = QPController(panda)
+    ctrl.reset(np.array(_HALT_Q), mink.SE3(wxyz_xyz=np.array(_HALT_TARGET)), np.array(_HALT_QDOT))
+    m = panda.model
+    d = mujoco.MjData(m)
+    fromto = np.zeros(6)
+    pairs = [p for limit in ctrl.collision_limits for p in limit.geom_id_pairs]
+    qdot_prev, statuses, clearance = np.array(_HALT_QDOT), [], []
+    for _ in range(40):
+        r = ctrl.step(np.array([0, 0, 0, 0, 0, 0.5]), DT)
+        statuses.append(r.status)
+        d.qpos[:] = r.q
+        mujoco.mj_kinematics(m, d)
+        clearance.append(min(mujoco.mj_geomDistance(m, d, a, b, 0.1, fromto) for a, b in pairs))
+        qdot = r.qdot[panda.dof_idx]
+        assert np.all(np.abs(qdot - qdot_prev) <= panda.a_max * DT * (1 + 1e-9))
+        qdot_prev = qdot
+    assert Status.HALTED_AT_SINGULARITY in statuses
+    # Inside the floor margin (2 cm) at most by the 90 % the approach may use.
+    assert min(clearance) >= 0.1 * FLOOR_MIN_DISTANCE, min(clearance)
+    assert np.all(qdot_prev == 0.0)  # at rest
+    assert ctrl.collision_brakes > 0
