@@ -209,6 +209,12 @@ class Controller(abc.ABC):
     def _after_step(self, qdot: np.ndarray) -> None:
         """Hook: the joint velocity (nv,) just applied [rad/s]."""
 
+    def _clear_of_collisions(self, dq_arm: np.ndarray, dt: float) -> np.ndarray:
+        """Hook: an arm displacement [rad] planned outside the QP (a brake, a move home),
+        bent where needed to keep clear of collisions (unchanged by default).
+        """
+        return dq_arm
+
     def _speed_limits(self) -> tuple[float, float]:
         """Cartesian speed caps [m/s, rad/s]: the robot's, lowered near a collision.
 
@@ -400,7 +406,9 @@ class Controller(abc.ABC):
         accelerating and braking within the acceleration limits.
 
         Used to return home smoothly; the target follows the TCP so tracking resumes
-        without a jump. Status ``HOMING`` until the goal is reached.
+        without a jump. Status ``HOMING`` until the goal is reached. The straight joint
+        path can pass through the floor or the arm itself: a controller with collision
+        limits bends each step to keep clear (it may then stop short of the goal).
         """
         t0 = time.perf_counter()
         robot = self.robot
@@ -422,6 +430,7 @@ class Controller(abc.ABC):
             np.abs(remaining / dt - self._qdot_prev) <= a_dt
         )
         dq_arm = np.where(small, remaining, dq_arm)
+        dq_arm = self._clear_of_collisions(dq_arm, dt)
         q[robot.qpos_idx] += dq_arm
         self.configuration.update(q)
         self.target.reset_to(*self.tcp_pose_arrays())

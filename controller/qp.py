@@ -190,8 +190,8 @@ class QPController(Controller):
         """Steps where collision avoidance overrode the acceleration limit."""
         self.margin_relaxations = 0
         """Steps where the approach ate into a collision margin to keep the acceleration limit."""
-        self.collision_brakes = 0
-        """Safe holds whose joint brake was bent to keep clear of a collision."""
+        self.collision_bends = 0
+        """Brakes and moves home bent to keep clear of a collision."""
         super().__init__(robot, leash, singularity, command_timeout)
 
     def set_posture_target(self, q: np.ndarray) -> None:
@@ -246,42 +246,42 @@ class QPController(Controller):
         arm itself (measured in a 30-minute soak: a halt at a singularity with the joints
         at 2 rad/s carried the hand 11 mm into the floor). Where that joint brake would
         break a collision row, the hold takes the displacement nearest to it that keeps
-        every row, within the same bounds (:meth:`_brake_clear_of_collisions`).
+        every row, within the same bounds (:meth:`_clear_of_collisions`).
         """
         dq = np.zeros(self.robot.model.nv)
         if self.acceleration_limit is not None:
             lb, ub = self.builder.hard_bounds(self.configuration, dt)
             v = brake(self._qdot_prev, self.robot.a_max, dt)
             dq_brake = np.clip(v * dt, np.minimum(lb, 0.0), np.maximum(ub, 0.0))
-            dq[self._arm] = self._brake_clear_of_collisions(dq_brake, dt)
+            dq[self._arm] = self._clear_of_collisions(dq_brake, dt)
         return dq
 
-    def _braking_qp(self, dq_brake: np.ndarray, dt: float) -> ArmQP:
-        """``min |dq - dq_brake|^2`` within the step's bounds and collision rows."""
+    def _nearest_qp(self, dq_arm: np.ndarray, dt: float) -> ArmQP:
+        """``min |dq - dq_arm|^2`` within the step's bounds and collision rows."""
         lb, ub = self.builder.bounds(self.configuration, dt)
         G, h = self.builder.rows(self.configuration, dt)
-        return ArmQP(np.eye(len(lb)), -dq_brake, lb, ub, G, h)
+        return ArmQP(np.eye(len(lb)), -dq_arm, lb, ub, G, h)
 
-    def _brake_clear_of_collisions(self, dq_brake: np.ndarray, dt: float) -> np.ndarray:
-        """The joint brake ``dq_brake`` [rad] if it keeps every collision row, else the
-        nearest displacement that does: margins used first, then the acceleration box
+    def _clear_of_collisions(self, dq_arm: np.ndarray, dt: float) -> np.ndarray:
+        """``dq_arm`` [rad] (a brake, a move home) if it keeps every collision row, else
+        the nearest displacement that does: margins used first, then the acceleration box
         widened, as in a normal step (a standstill always keeps the rows).
         """
         if not self.collision_limits:
-            return dq_brake
-        qp = self._braking_qp(dq_brake, dt)
-        if qp.G is None or np.all(qp.G @ dq_brake <= qp.h):
-            return dq_brake
+            return dq_arm
+        qp = self._nearest_qp(dq_arm, dt)
+        if qp.G is None or np.all(qp.G @ dq_arm <= qp.h):
+            return dq_arm
         x = self.backend.solve(qp)
         if x is None and self.fallback_backend is not None:
             x = self.fallback_backend.solve(qp)
         if x is None:
-            x = self._solve_with_margin_slack(qp, dt, lambda: self._braking_qp(dq_brake, dt))
+            x = self._solve_with_margin_slack(qp, dt, lambda: self._nearest_qp(dq_arm, dt))
         if x is None:
             x = self._solve_relaxed(qp, dt)
         if x is None:
-            return np.zeros_like(dq_brake)
-        self.collision_brakes += 1
+            return np.zeros_like(dq_arm)
+        self.collision_bends += 1
         return np.minimum(np.maximum(x, qp.lb), qp.ub)
 
     def _solve_with_margin_slack(self, qp, dt: float, build=None) -> np.ndarray | None:

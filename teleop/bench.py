@@ -196,6 +196,12 @@ def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None
             f"  Tail floor here: identical work every step ({med[NOISE]:.0f} us) has p99/median "
             f"{p99[NOISE] / med[NOISE]:.2f}: the machine's own noise, under every tail ratio."
         )
+    budget = 1e6 / (300.0 * RATE)
+    drake = f", Drake's {med[DRAKE]:.0f} us" if DRAKE in med else ""
+    print(
+        f"  A/B floor: 300 simulated s per wall s at {RATE:g} Hz leaves {budget:.1f} us per step "
+        f"with the plant; the core QP alone took {med['QP daqp']:.0f} us here{drake}."
+    )
 
 
 # -- scaling: one Panda vs two Pandas side by side (MjSpec) -----------------------------

@@ -81,8 +81,8 @@ class SoakCounts:
     margin_relaxations: int = 0
     """Steps an approach used part of a collision margin to keep the acceleration limit."""
     acceleration_relaxations: int = 0
-    collision_brakes: int = 0
-    """Safe holds whose joint brake was bent to keep clear of a collision."""
+    collision_bends: int = 0
+    """Brakes and moves home bent to keep clear of a collision."""
     min_collision_distance_m: float = float("inf")
     """Smallest distance of a monitored pair after any step (margins: 0.02 floor, 0.015
     self), measured independently of the controller (:class:`Clearance`)."""
@@ -203,7 +203,7 @@ def soak(
     counts.rss_end_mib = _rss_mib()
     counts.fallback_solves = ctrl.fallback_solves
     counts.margin_relaxations = ctrl.margin_relaxations
-    counts.collision_brakes = ctrl.collision_brakes
+    counts.collision_bends = ctrl.collision_bends
     counts.acceleration_relaxations = ctrl.acceleration_relaxations
     if not counts.rss_minute1_mib:
         counts.rss_minute1_mib = counts.rss_end_mib

@@ -204,4 +204,39 @@ def test_a_halt_brakes_clear_of_the_floor(panda):
     # Inside the floor margin (2 cm) at most by the 90 % the approach may use.
     assert min(clearance) >= 0.1 * FLOOR_MIN_DISTANCE, min(clearance)
     assert np.all(qdot_prev == 0.0)  # at rest
-    assert ctrl.collision_brakes > 0
+    assert ctrl.collision_bends > 0
+
+
+def test_the_move_home_keeps_clear_of_collisions(panda):
+    """From here the straight joint path home passes 6 cm through the arm itself; the
+    move home bends its steps around the collision rows and still arrives."""
+    ctrl = QPController(panda)
+    q0 = np.array(
+        [-1.448444, 1.55291, 0.881577, -3.046015, 0.790158, 2.895149, 0.010451, 0.04, 0.04]
+    )
+    m = panda.model
+    d = mujoco.MjData(m)
+    fromto = np.zeros(6)
+    pairs = [p for limit in ctrl.collision_limits for p in limit.geom_id_pairs]
+
+    def clearance(q):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        return min(mujoco.mj_geomDistance(m, d, a, b, 0.1, fromto) for a, b in pairs)
+
+    straight = [clearance(q0 + s * (panda.q_home - q0)) for s in np.linspace(0, 1, 200)]
+    assert clearance(q0) > 0.015 and min(straight) < -0.03
+    ctrl.reset(q0)
+    qdot_prev, seen = np.zeros(panda.n_arm), []
+    for _ in range(3000):
+        r = ctrl.move_toward(panda.q_home, DT)
+        seen.append(clearance(r.q))
+        qdot = r.qdot[panda.dof_idx]
+        assert np.all(np.abs(qdot - qdot_prev) <= panda.a_max * DT * (1 + 1e-9))
+        qdot_prev = qdot
+        if r.status is not Status.HOMING:
+            break
+    assert r.status is Status.TRACKING  # arrived
+    np.testing.assert_allclose(ctrl.q, panda.q_home, atol=1e-9)
+    assert min(seen) >= 0.1 * SELF_MIN_DISTANCE, min(seen)
+    assert ctrl.collision_bends > 0
