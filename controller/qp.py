@@ -269,7 +269,10 @@ class QPController(Controller):
         """
         if not self.collision_limits:
             return dq_arm
-        qp = self._nearest_qp(dq_arm, dt)
+        try:
+            qp = self._nearest_qp(dq_arm, dt)
+        except Exception:  # a hold never raises: the rows failed, the plain brake holds
+            return dq_arm
         if qp.G is None or np.all(qp.G @ dq_arm <= qp.h):
             return dq_arm
         x = self.backend.solve(qp)

@@ -94,3 +94,25 @@ def test_qp_with_no_damping_at_an_exact_singularity_is_handled(panda):
             Status.AT_JOINT_LIMIT,
             Status.NEAR_COLLISION,
         )
+
+
+def test_a_collision_limit_that_raises_gives_a_braking_hold(panda, monkeypatch):
+    """The QP build and the hold's collision check both fail: still a hold, braking."""
+    ctrl = QPController(panda)
+    for _ in range(60):
+        ctrl.step(np.array([0, 0.15, 0, 0, 0, 0.3]), DT)
+    prev = ctrl.qdot_arm
+    assert np.abs(prev).max() > 0.05
+
+    def explode(configuration, dt):
+        raise RuntimeError("distance query exploded")
+
+    monkeypatch.setattr(ctrl.collision_limits[0], "compute_qp_inequalities", explode)
+    for _ in range(60):
+        r = ctrl.step(np.array([0, 0.15, 0, 0, 0, 0.3]), DT)
+        assert r.status is Status.QP_FAILED
+        qdot = r.qdot[panda.dof_idx]
+        assert np.all(np.abs(qdot - prev) <= panda.a_max * DT * (1 + 1e-9))
+        assert np.all(np.abs(qdot) <= np.abs(prev) + 1e-12)
+        prev = qdot
+    assert np.abs(prev).max() < 1e-12
