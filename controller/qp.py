@@ -257,9 +257,13 @@ class QPController(Controller):
         return dq
 
     def _nearest_qp(self, dq_arm: np.ndarray, dt: float) -> ArmQP:
-        """``min |dq - dq_arm|^2`` within the step's bounds and collision rows."""
+        """``min |dq - dq_arm|^2`` within the step's bounds and collision rows, no pair
+        approaching (a step inside a margin must also move apart; a hold may rest).
+        """
         lb, ub = self.builder.bounds(self.configuration, dt)
         G, h = self.builder.rows(self.configuration, dt)
+        if h is not None:
+            h = np.maximum(h, 0.0)
         return ArmQP(np.eye(len(lb)), -dq_arm, lb, ub, G, h)
 
     def _clear_of_collisions(self, dq_arm: np.ndarray, dt: float) -> np.ndarray:

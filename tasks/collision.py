@@ -60,6 +60,11 @@ Wider: fewer evaluations, each with more distance queries (bench stream, Panda: 
 skips 84 % of evaluations, 15 cm 89 %, 25 cm 89 %)."""
 DISTANCE_TOLERANCE = 1e-6
 """Allowance for mj_geomDistance's numerical error in a certificate [m]."""
+RECOVERY_SPEED = 0.05
+"""Fastest separation [m/s] demanded of a pair inside its margin (it moves apart by GAIN
+of the deficit per step, up to this). Measured in a 30-minute soak without it: a 0.5
+rad/s rotation held with link 6 at the floor, each row satisfied to first order, carried
+the link 6 mm into the floor (the mesh's nearest vertex kept changing)."""
 BATCH_MIN_PAIRS = 6
 """From this many pairs in range on, their rows are built in one batch
 (:class:`~tasks.contact_jacobian.ContactRows`: one ``mj_jac`` per body) instead of
@@ -305,8 +310,12 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         self.min_distance = float(dist.min())
         gap = dist - self.minimum_distance_from_collisions + self.margin_slack
         braking = braking_speed(gap, self.braking_deceleration, dt) * dt
-        # Inside the (possibly slackened) margin: no further approach (mink's rule).
-        h = np.maximum(np.minimum(self.gain * gap, braking), 0.0) + self.bound_relaxation
+        # Inside the (possibly slackened) margin mink allows no further approach; first
+        # order that still lets a rotating mesh creep in (its nearest vertex changes
+        # under the row), so here the pair must move apart by GAIN of the deficit per
+        # step, at most RECOVERY_SPEED.
+        h = np.maximum(np.minimum(self.gain * gap, braking), -RECOVERY_SPEED * dt)
+        h += self.bound_relaxation
         return mink.Constraint(G=rows, h=h)
 
     def _rows(self, data: mujoco.MjData, pairs: list[int], witnesses: np.ndarray) -> np.ndarray:

@@ -240,3 +240,38 @@ def test_the_move_home_keeps_clear_of_collisions(panda):
     np.testing.assert_allclose(ctrl.q, panda.q_home, atol=1e-9)
     assert min(seen) >= 0.1 * SELF_MIN_DISTANCE, min(seen)
     assert ctrl.collision_bends > 0
+
+
+# Recorded in the same soak: link 6 2 mm above the floor (the margin used up earlier), at
+# rest, a 0.5 rad/s rotation about x held. Each row holds to first order, but the mesh's
+# nearest vertex changes as it turns: without the recovery rule link 6 crept 4.5 mm in.
+_CREEP_Q = [2.122281857831243, 1.6881942684290403, -0.4376038582212972, -2.7714648147428806,
+            -2.162424670968129, 0.06330685966903875, 2.1912065710117807, 0.04, 0.04]  # fmt: skip
+_CREEP_QDOT = [1.6298666414060901e-03, -2.5528241647392139e-04, -1.1195059958728721e-04,
+               8.8430344484371549e-06, 2.0721107605521991e-04, 1.6579136666818816e-03,
+               -1.7822013513550967e-06]  # fmt: skip
+_CREEP_TARGET = [0.3488515781184963, -0.5636742170906374, 0.27933294017671406,
+                 0.6946560745892337, 0.07449255876184498, 0.24800958981098822,
+                 0.08340495301830864]  # fmt: skip
+
+
+def test_a_rotation_held_inside_the_floor_margin_moves_out_not_in(panda):
+    ctrl = QPController(panda)
+    ctrl.reset(
+        np.array(_CREEP_Q), mink.SE3(wxyz_xyz=np.array(_CREEP_TARGET)), np.array(_CREEP_QDOT)
+    )
+    m = panda.model
+    d = mujoco.MjData(m)
+    fromto = np.zeros(6)
+    pairs = [p for limit in ctrl.collision_limits for p in limit.geom_id_pairs]
+
+    def clearance(q):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        return min(mujoco.mj_geomDistance(m, d, a, b, 0.1, fromto) for a, b in pairs)
+
+    start = clearance(ctrl.q)
+    assert start < 0.15 * FLOOR_MIN_DISTANCE  # deep inside the 2 cm margin
+    seen = [clearance(ctrl.step(np.array([0, 0, 0, 0.5, 0, 0]), DT).q) for _ in range(120)]
+    assert min(seen) > 0.0, min(seen)
+    assert seen[-1] >= 0.95 * FLOOR_MIN_DISTANCE  # back out to the margin
