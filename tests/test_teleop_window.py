@@ -145,8 +145,9 @@ def test_keys_fly_franky_sim_and_esc_brings_the_arm_to_rest(xdisplay, tmp_path):
     assert log.meta["plant"] == "franky"
     moved = log.arrays["tcp_pos"][-1] - log.arrays["tcp_pos"][0]
     # W: +x. franky-sim beside the software-GL viewer runs at ~1/4 of real time, and the
-    # loop plans on its clock: 2.7 cm measured for 1 s of wall time.
-    assert moved[0] > 0.01 and abs(moved[1]) < 0.3 * moved[0], moved
+    # loop plans on its clock: 2.7 cm measured for 1 s of wall time alone, 8 mm with a
+    # soak running on the other core.
+    assert moved[0] > 0.004 and abs(moved[1]) < 0.3 * moved[0], moved
     assert np.abs(dq).max() > 0.05  # franky-sim's arm moved
     # At rest when the process exited (joint 7 rings in franky-sim's servo).
     assert np.abs(dq[wall <= exited][-50:, :6]).max() < 1e-2
