@@ -190,6 +190,9 @@ class QPController(Controller):
         """Steps where collision avoidance overrode the acceleration limit."""
         self.margin_relaxations = 0
         """Steps where the approach ate into a collision margin to keep the acceleration limit."""
+        self.recovery_drops = 0
+        """Steps where moving apart inside a margin did not fit the acceleration limits
+        (solved with no further approach instead)."""
         self.collision_bends = 0
         """Brakes and moves home bent to keep clear of a collision."""
         super().__init__(robot, leash, singularity, command_timeout)
@@ -268,8 +271,9 @@ class QPController(Controller):
 
     def _clear_of_collisions(self, dq_arm: np.ndarray, dt: float) -> np.ndarray:
         """``dq_arm`` [rad] (a brake, a move home) if it keeps every collision row, else
-        the nearest displacement that does: margins used first, then the acceleration box
-        widened, as in a normal step (a standstill always keeps the rows).
+        the nearest displacement that does within the acceleration limits (up to 90 % of
+        the margins used, as in a step). Where none does, ``dq_arm`` as planned: a hold
+        never jerks the arm beyond its acceleration limits.
         """
         if not self.collision_limits:
             return dq_arm
@@ -284,12 +288,28 @@ class QPController(Controller):
             x = self.fallback_backend.solve(qp)
         if x is None:
             x = self._solve_with_margin_slack(qp, dt, lambda: self._nearest_qp(dq_arm, dt))
-        if x is None:
-            x = self._solve_relaxed(qp, dt)
-        if x is None:
-            return np.zeros_like(dq_arm)
+        if x is None:  # no bend keeps the rows within the acceleration limits: as planned
+            return dq_arm
         self.collision_bends += 1
         return np.minimum(np.maximum(x, qp.lb), qp.ub)
+
+    def _solve_without_recovery(self, qp, dt: float) -> np.ndarray | None:
+        """Solve with mink's rule inside the margins (no further approach, no separation
+        demanded).
+        """
+        try:
+            for limit in self.collision_limits:
+                limit.recover = False
+            relaxed = self.builder.build(self.configuration, dt)
+            found = self.backend.solve(relaxed)
+            if found is None and self.fallback_backend is not None:
+                found = self.fallback_backend.solve(relaxed)
+        finally:
+            for limit in self.collision_limits:
+                limit.recover = True
+        if found is not None:
+            qp.lb, qp.ub = relaxed.lb, relaxed.ub
+        return found
 
     def _solve_with_margin_slack(self, qp, dt: float, build=None) -> np.ndarray | None:
         """Solve letting the approach use 1, 2, 4, ... mm of the collision margins
@@ -351,6 +371,10 @@ class QPController(Controller):
         if x is None and self.fallback_backend is not None:
             x = self.fallback_backend.solve(qp)  # e.g. OSQP hit max_iter: DAQP is exact
             self.fallback_solves += x is not None
+        if x is None and qp.G is not None:
+            # Moving apart inside a margin may not fit the acceleration box: no approach.
+            x = self._solve_without_recovery(qp, dt)
+            self.recovery_drops += x is not None
         if x is None and qp.G is not None and self.acceleration_limit is not None:
             # Collision rows and the acceleration box can conflict (a joint moving fast
             # toward a contact cannot both keep its margin and stay within a_max). The

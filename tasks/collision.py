@@ -177,6 +177,10 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     """Deceleration [m/s^2] the approach is planned with (lower for arms with low joint
     acceleration limits)."""
     base_detection_distance: float = DETECTION_DISTANCE
+    recover: bool = True
+    """Inside a margin, demand separation (``RECOVERY_SPEED``); False, or any margin slack:
+    mink's rule, no further approach (what the controller falls back to when the
+    separation cannot be had within the acceleration limits)."""
     margin_slack: float = 0.0
     """How much of the minimum distance [m] the approach may use this step (0 normally;
     the controller raises it only when the limits conflict, never to the full margin)."""
@@ -310,11 +314,12 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         self.min_distance = float(dist.min())
         gap = dist - self.minimum_distance_from_collisions + self.margin_slack
         braking = braking_speed(gap, self.braking_deceleration, dt) * dt
-        # Inside the (possibly slackened) margin mink allows no further approach; first
-        # order that still lets a rotating mesh creep in (its nearest vertex changes
-        # under the row), so here the pair must move apart by GAIN of the deficit per
-        # step, at most RECOVERY_SPEED.
-        h = np.maximum(np.minimum(self.gain * gap, braking), -RECOVERY_SPEED * dt)
+        # Inside the margin mink allows no further approach; first order that still lets
+        # a rotating mesh creep in (its nearest vertex changes under the row), so here
+        # the pair must move apart by GAIN of the deficit per step, at most
+        # RECOVERY_SPEED (unless the controller had to drop that: see ``recover``).
+        recovery = -RECOVERY_SPEED * dt if self.recover and self.margin_slack == 0.0 else 0.0
+        h = np.maximum(np.minimum(self.gain * gap, braking), recovery)
         h += self.bound_relaxation
         return mink.Constraint(G=rows, h=h)
 

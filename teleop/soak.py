@@ -81,6 +81,8 @@ class SoakCounts:
     margin_relaxations: int = 0
     """Steps an approach used part of a collision margin to keep the acceleration limit."""
     acceleration_relaxations: int = 0
+    recovery_drops: int = 0
+    """Steps that could not move apart inside a margin within the acceleration limits."""
     collision_bends: int = 0
     """Brakes and moves home bent to keep clear of a collision."""
     min_collision_distance_m: float = float("inf")
@@ -204,6 +206,7 @@ def soak(
     counts.fallback_solves = ctrl.fallback_solves
     counts.margin_relaxations = ctrl.margin_relaxations
     counts.collision_bends = ctrl.collision_bends
+    counts.recovery_drops = ctrl.recovery_drops
     counts.acceleration_relaxations = ctrl.acceleration_relaxations
     if not counts.rss_minute1_mib:
         counts.rss_minute1_mib = counts.rss_end_mib
