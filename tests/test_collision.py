@@ -7,6 +7,7 @@ from controller import QPController, Status
 from tasks.collision import (
     DETECTION_DISTANCE,
     FLOOR_MIN_DISTANCE,
+    RECOVERY_SPEED,
     SELF_MIN_DISTANCE,
     CollisionLimit,
     make_collision_limits,
@@ -269,3 +270,39 @@ def test_a_rotation_held_inside_the_floor_margin_moves_out_not_in(panda):
     seen = [clearance(ctrl.step(np.array([0, 0, 0, 0.5, 0, 0]), DT).q) for _ in range(120)]
     assert min(seen) > 0.0, min(seen)
     assert seen[-1] >= 0.95 * FLOOR_MIN_DISTANCE  # back out to the margin
+
+
+def test_inside_a_margin_rows_demand_separation_unless_dropped(panda):
+    """Recovery rows (h < 0) inside the margin; with ``recover`` off, mink's h = 0."""
+    ctrl = QPController(panda)
+    ctrl.reset(
+        np.array(_CREEP_Q), mink.SE3(wxyz_xyz=np.array(_CREEP_TARGET)), np.array(_CREEP_QDOT)
+    )
+    floor = ctrl.collision_limits[0]
+    floor.certify = False
+    _, h = floor.compute_qp_inequalities(ctrl.configuration, DT)
+    assert h.min() < 0.0 and h.min() >= -RECOVERY_SPEED * DT - 1e-15
+    floor.recover = False
+    _, h = floor.compute_qp_inequalities(ctrl.configuration, DT)
+    assert h.min() == 0.0
+
+
+def test_a_step_that_cannot_move_apart_falls_back_to_no_approach(panda):
+    """If the separation demanded inside a margin has no solution, the step is solved
+    with mink's rule (no margin used, no acceleration widened)."""
+    from controller.qp_backends import DaqpBackend
+
+    class NoSeparation(DaqpBackend):  # stands in for an acceleration box that forbids it
+        def _solve(self, qp):
+            return None if qp.h is not None and qp.h.min() < 0 else super()._solve(qp)
+
+    ctrl = QPController(panda)
+    ctrl.reset(
+        np.array(_CREEP_Q), mink.SE3(wxyz_xyz=np.array(_CREEP_TARGET)), np.array(_CREEP_QDOT)
+    )
+    ctrl.backend = NoSeparation()
+    ctrl.fallback_backend = None
+    r = ctrl.step(np.array([0, 0, 0, 0.5, 0, 0]), DT)
+    assert r.status is not Status.QP_FAILED
+    assert ctrl.recovery_drops == 1
+    assert ctrl.margin_relaxations == 0 and ctrl.acceleration_relaxations == 0
