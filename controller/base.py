@@ -463,8 +463,11 @@ class Controller(abc.ABC):
                 robot.arm_joints[i] for i in np.flatnonzero(margins < self.limit_tolerance)
             )
             statuses.append(Status.AT_JOINT_LIMIT)
-        present = [s for s in statuses if s is not None]
-        status = min(present, key=_RANK.__getitem__) if present else Status.TRACKING
+        if len(statuses) == 1:  # the common case: one status or none
+            status = statuses[0] or Status.TRACKING
+        else:
+            present = [s for s in statuses if s is not None]
+            status = min(present, key=_RANK.__getitem__) if present else Status.TRACKING
         data, sid = self.configuration.data, self.robot.tcp_site_id
         target = self.target
         return StepResult(
