@@ -42,7 +42,7 @@ from tasks.twist_target import Leash
 from .arm_qp import ArmQP, ArmQPBuilder
 from .base import Controller, SolveOutput
 from .exceptions import InvalidParameterError
-from .qp_backends import make_backend
+from .qp_backends import make_backend, solve_soft_rows
 from .robot import Robot
 from .singularity import SingularityParams
 
@@ -190,6 +190,9 @@ class QPController(Controller):
         """Steps where collision avoidance overrode the acceleration limit."""
         self.margin_relaxations = 0
         """Steps where the approach ate into a collision margin to keep the acceleration limit."""
+        self.soft_row_solves = 0
+        """Steps that braked as hard as the acceleration limits allow with the collision
+        rows soft (no margin slack was enough)."""
         self.recovery_drops = 0
         """Steps where moving apart inside a margin did not fit the acceleration limits
         (solved with no further approach instead)."""
@@ -288,10 +291,29 @@ class QPController(Controller):
             x = self.fallback_backend.solve(qp)
         if x is None:
             x = self._solve_with_margin_slack(qp, dt, lambda: self._nearest_qp(dq_arm, dt))
-        if x is None:  # no bend keeps the rows within the acceleration limits: as planned
+        if x is None:  # no bend keeps every row within the acceleration limits: the one
+            # that breaks them least
+            x = self._solve_soft_rows(qp, dt, lambda: self._nearest_qp(dq_arm, dt))
+        if x is None:
             return dq_arm
         self.collision_bends += 1
         return np.minimum(np.maximum(x, qp.lb), qp.ub)
+
+    def _solve_soft_rows(self, qp, dt: float, build=None) -> np.ndarray | None:
+        """The collision rows soft at 90 % of each margin, the acceleration box hard."""
+        if build is None:
+            build = lambda: self.builder.build(self.configuration, dt)  # noqa: E731
+        try:
+            for limit in self.collision_limits:
+                limit.margin_slack = 0.9 * limit.minimum_distance_from_collisions
+            relaxed = build()
+        finally:
+            for limit in self.collision_limits:
+                limit.margin_slack = 0.0
+        found = solve_soft_rows(relaxed)
+        if found is not None:
+            qp.lb, qp.ub = relaxed.lb, relaxed.ub
+        return found
 
     def _solve_without_recovery(self, qp, dt: float) -> np.ndarray | None:
         """Solve with mink's rule inside the margins (no further approach, no separation
@@ -379,12 +401,17 @@ class QPController(Controller):
             # Collision rows and the acceleration box can conflict (a joint moving fast
             # toward a contact cannot both keep its margin and stay within a_max). The
             # minimum distances are margins, not contacts: first let the approach eat
-            # into the margin (up to 90 % of it), keeping the acceleration limit; only
-            # then widen the acceleration box (x2, x4, ..., then drop it).
+            # into the margin (up to 90 % of it), keeping the acceleration limit; then
+            # brake as hard as the acceleration box allows, approaching as little as it
+            # can (the rows soft). An arm cannot exceed a_max, so a command beyond it
+            # would not stop it either. Only if that fails, widen the box.
             x = self._solve_with_margin_slack(qp, dt)
             if x is not None:
                 self.margin_relaxations += 1
             else:
+                x = self._solve_soft_rows(qp, dt)
+                self.soft_row_solves += x is not None
+            if x is None:
                 x = self._solve_relaxed(qp, dt)
                 self.acceleration_relaxations += x is not None
         if x is None:

@@ -81,6 +81,31 @@ class DaqpBackend(QPBackend):
         return np.asarray(x) if exitflag > 0 else None
 
 
+def solve_soft_rows(qp: ArmQP) -> np.ndarray | None:
+    """DAQP with the bounds hard and the ``G x <= h`` rows soft: where the rows cannot
+    all hold within the bounds, the minimiser that violates them least (DAQP's soft
+    constraints). None if DAQP fails or there are no rows.
+    """
+    if qp.G is None:
+        return None
+    n, m = len(qp.c), len(qp.h)
+    sense = np.zeros(n + m, dtype=np.int32)
+    sense[n:] = 8  # DAQP: soft constraint
+    try:
+        x, _, exitflag, _ = daqp.solve(
+            qp.H,
+            qp.c,
+            qp.G,
+            np.concatenate([qp.ub, qp.h]),
+            np.concatenate([qp.lb, np.full(m, -1e30)]),
+            sense,
+        )
+    except Exception:
+        return None
+    x = np.asarray(x)
+    return x if exitflag > 0 and math.isfinite(x @ x) else None
+
+
 @dataclass
 class _OsqpProblem:
     """One set-up OSQP solver for a given row count, with its CSC value orders."""

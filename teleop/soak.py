@@ -81,6 +81,8 @@ class SoakCounts:
     margin_relaxations: int = 0
     """Steps an approach used part of a collision margin to keep the acceleration limit."""
     acceleration_relaxations: int = 0
+    soft_row_solves: int = 0
+    """Steps braked at the acceleration limits with the collision rows soft."""
     recovery_drops: int = 0
     """Steps that could not move apart inside a margin within the acceleration limits."""
     collision_bends: int = 0
@@ -207,6 +209,7 @@ def soak(
     counts.margin_relaxations = ctrl.margin_relaxations
     counts.collision_bends = ctrl.collision_bends
     counts.recovery_drops = ctrl.recovery_drops
+    counts.soft_row_solves = ctrl.soft_row_solves
     counts.acceleration_relaxations = ctrl.acceleration_relaxations
     if not counts.rss_minute1_mib:
         counts.rss_minute1_mib = counts.rss_end_mib

@@ -181,3 +181,43 @@ def test_osqp_keeps_one_solver_per_row_count_and_matches_daqp(panda):
     qp = ctrl.builder.build(ctrl.configuration, DT)
     assert osqp_backend.solve(qp) is not None
     assert osqp_backend.setups == len(set(row_counts))  # cold again, without a new setup
+
+
+def test_soft_rows_keep_the_box_and_break_the_rows_least():
+    """Bounds hard, rows soft: x0 >= 2 cannot hold inside |x| <= 1, so x0 = 1."""
+    from controller.arm_qp import ArmQP
+    from controller.qp_backends import solve_soft_rows
+
+    qp = ArmQP(
+        H=np.eye(2), c=np.zeros(2), lb=-np.ones(2), ub=np.ones(2),
+        G=np.array([[-1.0, 0.0], [0.0, 1.0]]), h=np.array([-2.0, 0.5]),
+    )  # fmt: skip
+    x = solve_soft_rows(qp)
+    np.testing.assert_allclose(x, [1.0, 0.0], atol=1e-9)
+    qp.h = np.array([-0.5, 0.5])  # feasible: the rows hold (to DAQP's soft weight, 1e-6)
+    np.testing.assert_allclose(solve_soft_rows(qp), [0.5, 0.0], atol=1e-6)
+
+
+def test_a_conflict_no_margin_resolves_brakes_within_a_max(panda):
+    """When no margin slack makes the rows fit the acceleration box, the step brakes at
+    the acceleration limits with the rows soft, instead of widening the box."""
+    from controller.qp_backends import DaqpBackend
+
+    class RowsNeverFit(DaqpBackend):  # stands in for rows that no slack can reconcile
+        def _solve(self, qp):
+            return None if qp.G is not None else super()._solve(qp)
+
+    ctrl = QPController(panda)
+    for _ in range(150):  # into the floor's range
+        ctrl.step(np.array([0, 0, -0.15, 0, 0, 0]), DT)
+    ctrl.backend = RowsNeverFit()
+    ctrl.fallback_backend = None
+    prev = ctrl.qdot_arm
+    for _ in range(20):
+        r = ctrl.step(np.array([0, 0, -0.15, 0, 0, 0.4]), DT)
+        assert r.status is not Status.QP_FAILED
+        qdot = r.qdot[panda.dof_idx]
+        assert np.all(np.abs(qdot - prev) <= panda.a_max * DT * (1 + 1e-9))
+        prev = qdot
+    assert ctrl.soft_row_solves > 0
+    assert ctrl.acceleration_relaxations == 0
