@@ -27,6 +27,7 @@ that grows only while the target is far (it vanishes in ordinary tracking, where
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import mink
@@ -262,14 +263,30 @@ class QPController(Controller):
             dq[self._arm] = self._clear_of_collisions(dq_brake, dt)
         return dq
 
+    @contextlib.contextmanager
+    def _collision_rule(self, recover: bool = True, slack_fraction: float | None = None):
+        """Build rows under another rule: no separation demanded inside a margin
+        (``recover=False``; mink's rule), the approach allowed ``slack_fraction`` of each
+        margin. Both restored on exit.
+        """
+        try:
+            for limit in self.collision_limits:
+                limit.recover = recover
+                if slack_fraction is not None:
+                    limit.margin_slack = slack_fraction * limit.minimum_distance_from_collisions
+            yield
+        finally:
+            for limit in self.collision_limits:
+                limit.recover = True
+                limit.margin_slack = 0.0
+
     def _nearest_qp(self, dq_arm: np.ndarray, dt: float) -> ArmQP:
         """``min |dq - dq_arm|^2`` within the step's bounds and collision rows, no pair
         approaching (a step inside a margin must also move apart; a hold may rest).
         """
+        with self._collision_rule(recover=False):
+            G, h = self.builder.rows(self.configuration, dt)
         lb, ub = self.builder.bounds(self.configuration, dt)
-        G, h = self.builder.rows(self.configuration, dt)
-        if h is not None:
-            h = np.maximum(h, 0.0)
         return ArmQP(np.eye(len(lb)), -dq_arm, lb, ub, G, h)
 
     def _clear_of_collisions(self, dq_arm: np.ndarray, dt: float) -> np.ndarray:
@@ -290,78 +307,56 @@ class QPController(Controller):
         if x is None and self.fallback_backend is not None:
             x = self.fallback_backend.solve(qp)
         if x is None:
-            x = self._solve_with_margin_slack(qp, dt, lambda: self._nearest_qp(dq_arm, dt))
+            x = self._solve_with_margin_slack(dt, lambda: self._nearest_qp(dq_arm, dt))
         if x is None:  # no bend keeps every row within the acceleration limits: the one
             # that breaks them least
-            x = self._solve_soft_rows(qp, dt, lambda: self._nearest_qp(dq_arm, dt))
+            x = self._solve_soft_rows(dt, lambda: self._nearest_qp(dq_arm, dt))
         if x is None:
             return dq_arm
         self.collision_bends += 1
         return np.minimum(np.maximum(x, qp.lb), qp.ub)
 
-    def _solve_soft_rows(self, qp, dt: float, build=None) -> np.ndarray | None:
+    def _solve_soft_rows(self, dt: float, build=None) -> np.ndarray | None:
         """The collision rows soft at 90 % of each margin, the acceleration box hard."""
-        if build is None:
-            build = lambda: self.builder.build(self.configuration, dt)  # noqa: E731
-        try:
-            for limit in self.collision_limits:
-                limit.margin_slack = 0.9 * limit.minimum_distance_from_collisions
-            relaxed = build()
-        finally:
-            for limit in self.collision_limits:
-                limit.margin_slack = 0.0
-        found = solve_soft_rows(relaxed)
-        if found is not None:
-            qp.lb, qp.ub = relaxed.lb, relaxed.ub
-        return found
+        with self._collision_rule(recover=False, slack_fraction=0.9):
+            relaxed = (build or self._build_step_qp(dt))()
+        return solve_soft_rows(relaxed)
 
-    def _solve_without_recovery(self, qp, dt: float) -> np.ndarray | None:
+    def _solve_without_recovery(self, dt: float) -> np.ndarray | None:
         """Solve with mink's rule inside the margins (no further approach, no separation
         demanded).
         """
-        try:
-            for limit in self.collision_limits:
-                limit.recover = False
+        with self._collision_rule(recover=False):
             relaxed = self.builder.build(self.configuration, dt)
-            found = self.backend.solve(relaxed)
-            if found is None and self.fallback_backend is not None:
-                found = self.fallback_backend.solve(relaxed)
-        finally:
-            for limit in self.collision_limits:
-                limit.recover = True
-        if found is not None:
-            qp.lb, qp.ub = relaxed.lb, relaxed.ub
+        found = self.backend.solve(relaxed)
+        if found is None and self.fallback_backend is not None:
+            found = self.fallback_backend.solve(relaxed)
         return found
 
-    def _solve_with_margin_slack(self, qp, dt: float, build=None) -> np.ndarray | None:
+    def _build_step_qp(self, dt: float):
+        """A callable building the step's QP (what the relaxations rebuild by default)."""
+        return lambda: self.builder.build(self.configuration, dt)
+
+    def _solve_with_margin_slack(self, dt: float, build=None) -> np.ndarray | None:
         """Solve letting the approach use 1, 2, 4, ... mm of the collision margins
-        (at most 90 % of them: the arm stays clear of contact); ``build()`` makes the QP
-        (default: this step's).
+        (at most 90 % of them: the arm stays clear of contact), with mink's rule inside
+        them; ``build()`` makes the QP (default: this step's).
         """
-        if build is None:
-            build = lambda: self.builder.build(self.configuration, dt)  # noqa: E731
-        found = None
-        try:
-            for limit in self.collision_limits:
-                limit.margin_slack = 0.0
-            slack = 0.001
-            while found is None:
+        build = build or self._build_step_qp(dt)
+        slack = 0.001
+        while True:
+            with self._collision_rule(recover=False):
                 for limit in self.collision_limits:
                     limit.margin_slack = min(slack, 0.9 * limit.minimum_distance_from_collisions)
                 relaxed = build()
-                found = self.backend.solve(relaxed)
-                if all(
+                at_most = all(
                     lim.margin_slack >= 0.9 * lim.minimum_distance_from_collisions - 1e-12
                     for lim in self.collision_limits
-                ):
-                    break
-                slack *= 2.0
-        finally:
-            for limit in self.collision_limits:
-                limit.margin_slack = 0.0
-        if found is not None:
-            qp.lb, qp.ub = relaxed.lb, relaxed.ub
-        return found
+                )
+            found = self.backend.solve(relaxed)
+            if found is not None or at_most:
+                return found
+            slack *= 2.0
 
     def _solve_relaxed(self, qp, dt: float) -> np.ndarray | None:
         """Solve with the acceleration box widened step by step around its centre."""
@@ -395,7 +390,7 @@ class QPController(Controller):
             self.fallback_solves += x is not None
         if x is None and qp.G is not None:
             # Moving apart inside a margin may not fit the acceleration box: no approach.
-            x = self._solve_without_recovery(qp, dt)
+            x = self._solve_without_recovery(dt)
             self.recovery_drops += x is not None
         if x is None and qp.G is not None and self.acceleration_limit is not None:
             # Collision rows and the acceleration box can conflict (a joint moving fast
@@ -405,11 +400,11 @@ class QPController(Controller):
             # brake as hard as the acceleration box allows, approaching as little as it
             # can (the rows soft). An arm cannot exceed a_max, so a command beyond it
             # would not stop it either. Only if that fails, widen the box.
-            x = self._solve_with_margin_slack(qp, dt)
+            x = self._solve_with_margin_slack(dt)
             if x is not None:
                 self.margin_relaxations += 1
             else:
-                x = self._solve_soft_rows(qp, dt)
+                x = self._solve_soft_rows(dt)
                 self.soft_row_solves += x is not None
             if x is None:
                 x = self._solve_relaxed(qp, dt)

@@ -61,6 +61,17 @@ class QPBackend:
         raise NotImplementedError
 
 
+DAQP_SOFT = 8
+"""DAQP's ``sense`` flag of a soft constraint (may be violated, as little as it can)."""
+
+
+def _row_bounds(qp: ArmQP) -> tuple[np.ndarray, np.ndarray]:
+    """DAQP's (upper, lower) of ``[x; G x]``: the simple bounds first, then the rows."""
+    upper = np.concatenate([qp.ub, qp.h])
+    lower = np.concatenate([qp.lb, np.full(len(qp.h), -1e30)])
+    return upper, lower
+
+
 class DaqpBackend(QPBackend):
     """DAQP, a dual active-set solver; exact on these small dense QPs."""
 
@@ -75,35 +86,33 @@ class DaqpBackend(QPBackend):
             A, upper, lower = self._no_rows, qp.ub, qp.lb
         else:
             A = qp.G
-            upper = np.concatenate([qp.ub, qp.h])
-            lower = np.concatenate([qp.lb, np.full(len(qp.h), -1e30)])
+            upper, lower = _row_bounds(qp)
         x, _, exitflag, _ = daqp.solve(qp.H, qp.c, A, upper, lower)
         return np.asarray(x) if exitflag > 0 else None
 
 
-def solve_soft_rows(qp: ArmQP) -> np.ndarray | None:
+class DaqpSoftRows(DaqpBackend):
     """DAQP with the bounds hard and the ``G x <= h`` rows soft: where the rows cannot
-    all hold within the bounds, the minimiser that violates them least (DAQP's soft
-    constraints). None if DAQP fails or there are no rows.
+    all hold within the bounds, the minimiser that violates them least. No rows: None.
     """
-    if qp.G is None:
-        return None
-    n, m = len(qp.c), len(qp.h)
-    sense = np.zeros(n + m, dtype=np.int32)
-    sense[n:] = 8  # DAQP: soft constraint
-    try:
-        x, _, exitflag, _ = daqp.solve(
-            qp.H,
-            qp.c,
-            qp.G,
-            np.concatenate([qp.ub, qp.h]),
-            np.concatenate([qp.lb, np.full(m, -1e30)]),
-            sense,
-        )
-    except Exception:
-        return None
-    x = np.asarray(x)
-    return x if exitflag > 0 and math.isfinite(x @ x) else None
+
+    name = "daqp-soft-rows"
+
+    def _solve(self, qp: ArmQP) -> np.ndarray | None:
+        if qp.G is None:
+            return None
+        sense = np.zeros(len(qp.c) + len(qp.h), dtype=np.int32)
+        sense[len(qp.c) :] = DAQP_SOFT
+        x, _, exitflag, _ = daqp.solve(qp.H, qp.c, qp.G, *_row_bounds(qp), sense)
+        return np.asarray(x) if exitflag > 0 else None
+
+
+def solve_soft_rows(qp: ArmQP) -> np.ndarray | None:
+    """:class:`DaqpSoftRows` on ``qp`` (None on failure)."""
+    return _SOFT_ROWS.solve(qp)
+
+
+_SOFT_ROWS = DaqpSoftRows()
 
 
 @dataclass

@@ -178,9 +178,9 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     acceleration limits)."""
     base_detection_distance: float = DETECTION_DISTANCE
     recover: bool = True
-    """Inside a margin, demand separation (``RECOVERY_SPEED``); False, or any margin slack:
-    mink's rule, no further approach (what the controller falls back to when the
-    separation cannot be had within the acceleration limits)."""
+    """Inside a margin, demand separation (``RECOVERY_SPEED``); False: mink's rule, no
+    further approach (what the controller falls back to when the separation cannot be had
+    within the acceleration limits, and what holds and slackened margins use)."""
     margin_slack: float = 0.0
     """How much of the minimum distance [m] the approach may use this step (0 normally;
     the controller raises it only when the limits conflict, never to the full margin)."""
@@ -205,8 +205,8 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             -1, 2
         )
         """Per pair: the bodies of its two geoms."""
-        self._witnesses = np.empty((len(self.geom_id_pairs) + 1, 6))
-        """mj_geomDistance's witness points, one row per pair in range (and a spare)."""
+        self._witnesses = np.empty((len(self.geom_id_pairs), 6))
+        """mj_geomDistance's witness points, one row per pair in range."""
         self._contact_rows = ContactRows(model, self._pair_bodies.ravel())
 
     def geoms(self) -> np.ndarray:
@@ -318,7 +318,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         # a rotating mesh creep in (its nearest vertex changes under the row), so here
         # the pair must move apart by GAIN of the deficit per step, at most
         # RECOVERY_SPEED (unless the controller had to drop that: see ``recover``).
-        recovery = -RECOVERY_SPEED * dt if self.recover and self.margin_slack == 0.0 else 0.0
+        recovery = -RECOVERY_SPEED * dt if self.recover else 0.0
         h = np.maximum(np.minimum(self.gain * gap, braking), recovery)
         h += self.bound_relaxation
         return mink.Constraint(G=rows, h=h)

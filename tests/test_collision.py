@@ -13,6 +13,7 @@ from tasks.collision import (
     make_collision_limits,
 )
 from teleop.scenarios import build_scenarios
+from teleop.soak import Clearance
 
 DT = 1 / 60
 
@@ -168,21 +169,6 @@ def test_a_reset_voids_the_certificate(panda):
     assert floor, [lim.min_distance for lim in ctrl.collision_limits]
 
 
-def _clearance(ctrl):
-    """q -> smallest distance over the controller's collision pairs [m], measured here."""
-    m = ctrl.robot.model
-    d = mujoco.MjData(m)
-    fromto = np.zeros(6)
-    pairs = [p for limit in ctrl.collision_limits for p in limit.geom_id_pairs]
-
-    def clearance(q):
-        d.qpos[:] = q
-        mujoco.mj_kinematics(m, d)
-        return min(mujoco.mj_geomDistance(m, d, a, b, 0.1, fromto) for a, b in pairs)
-
-    return clearance
-
-
 # Recorded in a 30-minute soak (seed 0, DAQP, at the session start's code): the hand
 # 18 mm above the floor, joints near 2 rad/s, a 0.5 rad/s rotation about z held; the
 # look-ahead halts at the singularity ahead and the hold brakes each joint at its a_max.
@@ -202,7 +188,7 @@ def test_a_halt_brakes_clear_of_the_floor(panda):
     collision rows, within the acceleration limits, and still comes to rest."""
     ctrl = QPController(panda)
     ctrl.reset(np.array(_HALT_Q), mink.SE3(wxyz_xyz=np.array(_HALT_TARGET)), np.array(_HALT_QDOT))
-    measure = _clearance(ctrl)
+    measure = Clearance(ctrl)
     qdot_prev, statuses, clearance = np.array(_HALT_QDOT), [], []
     for _ in range(40):
         r = ctrl.step(np.array([0, 0, 0, 0, 0, 0.5]), DT)
@@ -225,7 +211,7 @@ def test_the_move_home_keeps_clear_of_collisions(panda):
     q0 = np.array(
         [-1.448444, 1.55291, 0.881577, -3.046015, 0.790158, 2.895149, 0.010451, 0.04, 0.04]
     )
-    clearance = _clearance(ctrl)
+    clearance = Clearance(ctrl)
 
     straight = [clearance(q0 + s * (panda.q_home - q0)) for s in np.linspace(0, 1, 200)]
     assert clearance(q0) > 0.015 and min(straight) < -0.03
@@ -263,7 +249,7 @@ def test_a_rotation_held_inside_the_floor_margin_moves_out_not_in(panda):
     ctrl.reset(
         np.array(_CREEP_Q), mink.SE3(wxyz_xyz=np.array(_CREEP_TARGET)), np.array(_CREEP_QDOT)
     )
-    clearance = _clearance(ctrl)
+    clearance = Clearance(ctrl)
 
     start = clearance(ctrl.q)
     assert start < 0.15 * FLOOR_MIN_DISTANCE  # deep inside the 2 cm margin

@@ -21,15 +21,35 @@ class _Failing(QPBackend):
         return None
 
 
-@pytest.mark.parametrize("mode", ["raise", "none"])
-def test_solver_failure_brakes_within_the_acceleration_limits(panda, mode):
+def _fail_solver(mode):
+    def inject(ctrl, monkeypatch):
+        ctrl.backend = _Failing(mode)
+        ctrl.fallback_backend = _Failing(mode)
+
+    return inject
+
+
+def _explode_distance_queries(ctrl, monkeypatch):
+    """The QP build and the hold's collision check both fail."""
+
+    def explode(configuration, dt):
+        raise RuntimeError("distance query exploded")
+
+    monkeypatch.setattr(ctrl.collision_limits[0], "compute_qp_inequalities", explode)
+
+
+@pytest.mark.parametrize(
+    "inject",
+    [_fail_solver("raise"), _fail_solver("none"), _explode_distance_queries],
+    ids=["solver-raises", "solver-fails", "distance-query-raises"],
+)
+def test_a_failing_step_brakes_within_the_acceleration_limits(panda, inject, monkeypatch):
     ctrl = QPController(panda)
     for _ in range(60):
         ctrl.step(np.array([0, 0.15, 0, 0, 0, 0.3]), DT)
     moving = ctrl.qdot_arm
     assert np.abs(moving).max() > 0.05
-    ctrl.backend = _Failing(mode)
-    ctrl.fallback_backend = _Failing(mode)
+    inject(ctrl, monkeypatch)
     prev = moving
     for _ in range(60):
         r = ctrl.step(np.array([0, 0.15, 0, 0, 0, 0.3]), DT)
@@ -94,25 +114,3 @@ def test_qp_with_no_damping_at_an_exact_singularity_is_handled(panda):
             Status.AT_JOINT_LIMIT,
             Status.NEAR_COLLISION,
         )
-
-
-def test_a_collision_limit_that_raises_gives_a_braking_hold(panda, monkeypatch):
-    """The QP build and the hold's collision check both fail: still a hold, braking."""
-    ctrl = QPController(panda)
-    for _ in range(60):
-        ctrl.step(np.array([0, 0.15, 0, 0, 0, 0.3]), DT)
-    prev = ctrl.qdot_arm
-    assert np.abs(prev).max() > 0.05
-
-    def explode(configuration, dt):
-        raise RuntimeError("distance query exploded")
-
-    monkeypatch.setattr(ctrl.collision_limits[0], "compute_qp_inequalities", explode)
-    for _ in range(60):
-        r = ctrl.step(np.array([0, 0.15, 0, 0, 0, 0.3]), DT)
-        assert r.status is Status.QP_FAILED
-        qdot = r.qdot[panda.dof_idx]
-        assert np.all(np.abs(qdot - prev) <= panda.a_max * DT * (1 + 1e-9))
-        assert np.all(np.abs(qdot) <= np.abs(prev) + 1e-12)
-        prev = qdot
-    assert np.abs(prev).max() < 1e-12
