@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import mink
 import numpy as np
 
+from tasks.collision import CollisionLimit, collision_rows
+
 from .robot import Robot
 
 
@@ -80,6 +82,8 @@ class ArmQPBuilder:
                 self.box_limits.append(limit)
             else:
                 self.row_limits.append(limit)
+        self.collision_limits = [lim for lim in self.row_limits if isinstance(lim, CollisionLimit)]
+        self.other_row_limits = [lim for lim in self.row_limits if lim not in self.collision_limits]
 
     def hard_bounds(
         self, configuration: mink.Configuration, dt: float
@@ -138,13 +142,23 @@ class ArmQPBuilder:
         self, configuration: mink.Configuration, dt: float
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The row limits' ``G dq <= h`` on the arm columns (None, None: no row in range)."""
-        if not self.row_limits:
+        parts = []
+        if self.collision_limits:  # their rows in one batch
+            G, h = collision_rows(self.collision_limits, configuration, dt)
+            if G is not None:
+                parts.append((G, h))
+        for limit in self.other_row_limits:
+            r = limit.compute_qp_inequalities(configuration, dt)
+            if not r.inactive:
+                parts.append((r.G, r.h))
+        if not parts:
             return None, None
-        rows = [lim.compute_qp_inequalities(configuration, dt) for lim in self.row_limits]
-        rows = [r for r in rows if not r.inactive]
-        if not rows:
-            return None, None
-        G = np.vstack([r.G[:, self.arm] for r in rows])
-        h = np.concatenate([r.h for r in rows])
+        if len(parts) == 1:
+            G, h = parts[0][0][:, self.arm], parts[0][1]
+        else:
+            G = np.vstack([G[:, self.arm] for G, _ in parts])
+            h = np.concatenate([h for _, h in parts])
         active = np.isfinite(h)  # rows out of detection range bound nothing
+        if active.all():
+            return G, h
         return (G[active], h[active]) if active.any() else (None, None)

@@ -66,16 +66,23 @@ of the deficit per step, up to this). Measured in a 30-minute soak without it: a
 rad/s rotation held with link 6 at the floor, each row satisfied to first order, carried
 the link 6 mm into the floor (the mesh's nearest vertex kept changing)."""
 BATCH_MIN_PAIRS = 6
-"""From this many pairs in range on, their rows are built in one batch
-(:class:`~tasks.contact_jacobian.ContactRows`: one ``mj_jac`` per body) instead of
-mink's two ``mj_jac`` per pair (measured on the Panda: 4.7 us per pair against
-about 20 us plus 1 us per pair batched)."""
+"""From this many pairs in range on (over a robot's limits), their rows are built in one
+batch (:class:`~tasks.contact_jacobian.ContactRows`: one ``mj_jacBody`` per body) instead
+of mink's two ``mj_jac`` per pair (measured on the Panda: 4.5 us per pair plus 5 against
+about 20 us for up to 10 pairs batched)."""
 
 
 _NO_PAIRS = np.zeros(0, dtype=int)
 _NO_PAIRS.setflags(write=False)
 _NO_ROWS = mink.Constraint()
 """What a limit with no pair in range returns (inactive; shared, never modified)."""
+
+
+def _joined(parts: list[np.ndarray]) -> np.ndarray:
+    """One index array from the broadphase's parts (no copy of a single part)."""
+    if len(parts) == 1:
+        return parts[0]
+    return np.concatenate(parts) if parts else _NO_PAIRS
 
 
 class GeomMotion:
@@ -145,6 +152,21 @@ class GeomMotion:
         self.updates += 1
 
 
+@dataclass
+class PairsInRange:
+    """What a limit measured for its pairs in range (one entry per pair)."""
+
+    pairs: list[int]
+    """Indices into the limit's ``geom_id_pairs``."""
+    witnesses: np.ndarray
+    """(k, 6) mj_geomDistance's witness points [m], world frame (a view: valid until the
+    limit measures again)."""
+    dist: np.ndarray
+    """(k,) distances [m] (negative: penetration)."""
+    h: np.ndarray
+    """(k,) bounds of the rows ``G dq <= h`` [m of normal displacement]."""
+
+
 class CollisionLimit(mink.CollisionAvoidanceLimit):
     """``mink.CollisionAvoidanceLimit`` in mink's displacement units, braking-aware.
 
@@ -160,7 +182,8 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     Certified skips: a full evaluation measures every pair out to ``CERTIFY_RANGE`` past
     the detection distance, which gives a lower bound on the smallest distance over all
     pairs (the nearest measured, or the range: a pair the broadphase drops at that margin
-    is farther). While the arm moves, each new configuration lowers the bound by how far
+    is farther). The pairs only that wider range keeps are measured only when no pair is
+    in range: otherwise the nearest pair in range is the bound already. While the arm moves, each new configuration lowers the bound by how far
     the pair distances can have changed: sqrt(2) x the geom speed bound x dt (a point of
     a geom moves at most |dc| + r |dR| <= 2 sqrt(S) of its motion row S, a pair distance
     changes by at most the sum over its two geoms). While the bound stays at or above
@@ -169,7 +192,9 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
 
     Rows: mink's ``compute_contact_normal_jacobian`` for a few pairs in range; from
     ``BATCH_MIN_PAIRS`` on (a fast arm widens the detection range to every pair) the
-    same rows, up to rounding, from one point Jacobian per body.
+    same rows, up to rounding, from one point Jacobian per body. A step builds the rows
+    of all of a robot's limits in one such batch (:func:`collision_rows` on what each
+    limit's :meth:`measure` found).
     """
 
     min_distance: float = float("inf")
@@ -207,7 +232,10 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """Per pair: the bodies of its two geoms."""
         self._witnesses = np.empty((len(self.geom_id_pairs), 6))
         """mj_geomDistance's witness points, one row per pair in range."""
-        self._contact_rows = ContactRows(model, self._pair_bodies.ravel())
+        self._witness_rows = list(self._witnesses)
+        """Its rows as views (a list index is cheaper than an array index)."""
+        self.contact_rows = ContactRows(model, self._pair_bodies.ravel())
+        """Batched rows (shared by the limits of one robot: see make_collision_limits)."""
 
     def geoms(self) -> np.ndarray:
         """The geoms of this limit's pairs (sorted, unique)."""
@@ -235,29 +263,42 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             self._bound = -math.inf
         self._seen = seen
 
-    def _broadphase_survivors(self, data: mujoco.MjData, margin: float | None = None) -> np.ndarray:
+    def _broadphase_survivors(
+        self, data: mujoco.MjData, margin: float | None = None, reach: float | None = None
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """The broadphase of mink's limit (bounding spheres, planes by signed distance;
         the same survivors) in fewer numpy calls: in-place products and row sums
         instead of einsum, the plane normals as a view, no concatenation of one part.
-        ``margin`` [m]: the detection distance by default.
+        ``margin`` [m]: the detection distance by default. With ``reach`` (> margin):
+        also the pairs that survive at ``reach`` but not at ``margin`` (the band), as a
+        second array.
         """
         if margin is None:
             margin = self.collision_detection_distance
         xpos = data.geom_xpos
-        parts = [self._keep_idx] if self._keep_idx.size else []
+        near = [self._keep_idx] if self._keep_idx.size else []
+        band = []
         if self._ss_idx.size:
             diff = xpos[self._ss_g1] - xpos[self._ss_g2]
             diff *= diff
+            squared = diff.sum(axis=1)
             bound = self._ss_rsum + margin
-            parts.append(self._ss_idx[diff.sum(axis=1) <= bound * bound])
+            inner = squared <= bound * bound
+            near.append(self._ss_idx[inner])
+            if reach is not None:
+                bound = self._ss_rsum + reach
+                band.append(self._ss_idx[(squared <= bound * bound) & ~inner])
         if self._pg_idx.size:
             normal = data.geom_xmat[self._pg_plane][:, 2::3]  # z axis: columns 2, 5, 8
             diff = xpos[self._pg_other] - xpos[self._pg_plane]
             diff *= normal
-            parts.append(self._pg_idx[diff.sum(axis=1) <= margin + self._pg_rother])
-        if len(parts) == 1:
-            return parts[0]
-        return np.concatenate(parts) if parts else self._keep_idx
+            signed = diff.sum(axis=1)
+            inner = signed <= margin + self._pg_rother
+            near.append(self._pg_idx[inner])
+            if reach is not None:
+                band.append(self._pg_idx[(signed <= reach + self._pg_rother) & ~inner])
+        near = _joined(near)
+        return near if reach is None else (near, _joined(band))
 
     def reset_motion(self) -> None:
         """Forget the previous geom positions (after a jump in configuration)."""
@@ -276,6 +317,17 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         distance it measured, instead of a row for every pair with ``h = inf`` for the
         pairs out of range.
         """
+        measured = self.measure(configuration, dt)
+        if measured is None:
+            return _NO_ROWS
+        rows = self._rows(configuration.data, measured.pairs, measured.witnesses, measured.dist)
+        return mink.Constraint(G=rows, h=measured.h)
+
+    def measure(self, configuration: mink.Configuration, dt: float) -> PairsInRange | None:
+        """The pairs in range with their distances, witness points and bounds ``h``
+        (None if no pair is in range): everything of :meth:`compute_qp_inequalities`
+        but the rows, which :func:`collision_rows` builds for several limits at once.
+        """
         self._update_detection_distance(configuration, dt)
         distmax = self.collision_detection_distance
         if self.certify:
@@ -284,15 +336,21 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
                 self.skipped += 1
                 self.active_pairs = _NO_PAIRS
                 self.min_distance = float("inf")
-                return _NO_ROWS
+                return None
         reach = distmax + CERTIFY_RANGE if self.certify else distmax
         model, data = self.model, configuration.data
-        witnesses = self._witnesses  # row k: the witness points of the k-th pair in range
+        witnesses = self._witness_rows  # row k: the witness points of the k-th pair in range
         distances, pairs = [], []
         nearest = reach  # a pair the broadphase drops at this margin is farther
         out_of_range = distmax - 1e-12
         geom_id_pairs = self.geom_id_pairs
-        for idx in self._broadphase_survivors(data, reach).tolist():
+        # mink's survivors first; the pairs only the certificate's reach keeps are farther
+        # than every pair in range, so they are measured only if none is.
+        if self.certify:
+            near, band = self._broadphase_survivors(data, distmax, reach)
+        else:
+            near, band = self._broadphase_survivors(data, distmax), _NO_PAIRS
+        for idx in near.tolist():
             geom1, geom2 = geom_id_pairs[idx]
             # Exact below ``reach`` (bit-identical to a query capped at distmax), else reach.
             dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, witnesses[len(pairs)])
@@ -302,16 +360,20 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
                 continue
             distances.append(dist)
             pairs.append(idx)
+        if not pairs:
+            for idx in band.tolist():
+                geom1, geom2 = geom_id_pairs[idx]
+                dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, None)
+                if dist < nearest:
+                    nearest = dist
         self._bound = nearest
         if not pairs:
             self.active_pairs = _NO_PAIRS
             self.min_distance = float("inf")
-            return _NO_ROWS
+            return None
         dist = np.array(distances)
-        rows = self._rows(data, pairs, witnesses[: len(pairs)])
-        rows[dist >= 0] *= -1.0  # mink's sign: G dq <= h keeps the pair apart
         self.active_pairs = np.array(pairs, dtype=int)
-        self.min_distance = float(dist.min())
+        self.min_distance = min(distances)
         gap = dist - self.minimum_distance_from_collisions + self.margin_slack
         braking = braking_speed(gap, self.braking_deceleration, dt) * dt
         # Inside the margin mink allows no further approach; first order that still lets
@@ -321,14 +383,19 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         recovery = -RECOVERY_SPEED * dt if self.recover else 0.0
         h = np.maximum(np.minimum(self.gain * gap, braking), recovery)
         h += self.bound_relaxation
-        return mink.Constraint(G=rows, h=h)
+        return PairsInRange(pairs, self._witnesses[: len(pairs)], dist, h)
 
-    def _rows(self, data: mujoco.MjData, pairs: list[int], witnesses: np.ndarray) -> np.ndarray:
-        """Contact normal Jacobian rows (k, nv) of the pairs at their witness points (k, 6)."""
+    def _rows(
+        self, data: mujoco.MjData, pairs: list[int], witnesses: np.ndarray, dist: np.ndarray
+    ) -> np.ndarray:
+        """Contact normal Jacobian rows (k, nv) of the pairs at their witness points (k, 6),
+        with mink's sign (``G dq <= h`` keeps a pair at distance ``dist`` apart).
+        """
+        sign = _mink_sign(dist)
         if len(pairs) >= BATCH_MIN_PAIRS:
-            return self._contact_rows.rows(data, self._pair_bodies[pairs], witnesses)
+            return self.contact_rows.rows(data, self._pair_bodies[pairs], witnesses, sign)
         model, normal, jac1, jac2 = self.model, self._normal, self._jac1, self._jac2
-        return np.array(
+        rows = np.array(
             [
                 compute_contact_normal_jacobian(
                     model, data, *self.geom_id_pairs[idx], fromto, normal, jac1, jac2
@@ -336,6 +403,40 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
                 for idx, fromto in zip(pairs, witnesses, strict=True)
             ]
         )
+        rows *= sign[:, None]
+        return rows
+
+
+def collision_rows(
+    limits: list[CollisionLimit], configuration: mink.Configuration, dt: float
+) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
+    """``G dq <= h`` of several limits (None, None: no pair in range): the rows each
+    limit's ``compute_qp_inequalities`` returns, stacked, with the rows of limits that
+    share one :class:`ContactRows` built in one batch once they reach
+    ``BATCH_MIN_PAIRS`` together.
+    """
+    measured = [(lim, m) for lim in limits if (m := lim.measure(configuration, dt)) is not None]
+    if not measured:
+        return None, None
+    data = configuration.data
+    if len(measured) == 1:
+        lim, m = measured[0]
+        return lim._rows(data, m.pairs, m.witnesses, m.dist), m.h
+    shared = measured[0][0].contact_rows
+    total = sum(len(m.pairs) for _, m in measured)
+    dist = np.concatenate([m.dist for _, m in measured])
+    h = np.concatenate([m.h for _, m in measured])
+    if total >= BATCH_MIN_PAIRS and all(lim.contact_rows is shared for lim, _ in measured):
+        bodies = np.concatenate([lim._pair_bodies[m.pairs] for lim, m in measured])
+        witnesses = np.concatenate([m.witnesses for _, m in measured])
+        return shared.rows(data, bodies, witnesses, _mink_sign(dist)), h
+    G = np.concatenate([lim._rows(data, m.pairs, m.witnesses, m.dist) for lim, m in measured])
+    return G, h
+
+
+def _mink_sign(dist: np.ndarray) -> np.ndarray:
+    """Mink's row sign: ``G dq <= h`` keeps a pair at distance ``dist`` apart."""
+    return np.where(dist >= 0, -1.0, 1.0)
 
 
 def _collision_geoms(model, bodies: tuple[str, ...], meshes_only: bool) -> list[int]:
@@ -378,7 +479,9 @@ def make_collision_limits(
     ]
     if limits:
         motion = GeomMotion(m, np.unique(np.concatenate([lim.geoms() for lim in limits])))
+        rows = ContactRows(m, np.concatenate([lim._pair_bodies.ravel() for lim in limits]))
     for limit in limits:
         limit.braking_deceleration = braking_deceleration
         limit.motion = motion
+        limit.contact_rows = rows
     return limits

@@ -16,7 +16,7 @@ calls, one at each witness point. A point Jacobian is linear in the point: for a
 
 With the translational and rotational Jacobians of each body involved computed once,
 every pair's row is a few batched products: the same row as mink's up to rounding
-(tested to 1e-12), in one ``mj_jac`` per body instead of two per pair.
+(tested to 1e-12), in one ``mj_jacBody`` per body instead of two ``mj_jac`` per pair.
 """
 
 from __future__ import annotations
@@ -37,7 +37,12 @@ _SIDE_SIGN = np.array([-1.0, 1.0])[None, :, None]
 
 
 class ContactRows:
-    """Rows ``n^T (J(p2) - J(p1))`` of pairs of geoms, with ``n`` from ``p1`` to ``p2``."""
+    """Rows ``n^T (J(p2) - J(p1))`` of pairs of geoms, with ``n`` from ``p1`` to ``p2``.
+
+    The body Jacobians are kept for the configuration they were computed at (the limits
+    of one robot share one instance: a body in pairs of both, or a re-solve within the
+    step, costs no second ``mj_jac``).
+    """
 
     def __init__(self, model: mujoco.MjModel, bodies: np.ndarray):
         """``bodies``: every body whose geoms may appear in a pair (world included)."""
@@ -47,29 +52,50 @@ class ContactRows:
         self._row_of[bodies] = np.arange(len(bodies))
         self._jac = np.empty((len(bodies), 6, model.nv))
         """Per body: [jacp; jacr] at the body's origin."""
+        self._views = {int(b): (self._jac[i, :3], self._jac[i, 3:]) for i, b in enumerate(bodies)}
+        self._fresh = np.zeros(len(bodies), dtype=bool)
+        """Which rows of ``_jac`` hold the Jacobian at ``_qpos`` of ``_data``."""
+        self._data: mujoco.MjData | None = None
+        self._qpos = b""
 
-    def rows(self, data: mujoco.MjData, bodies: np.ndarray, fromto: np.ndarray) -> np.ndarray:
+    def rows(
+        self,
+        data: mujoco.MjData,
+        bodies: np.ndarray,
+        fromto: np.ndarray,
+        sign: np.ndarray | None = None,
+    ) -> np.ndarray:
         """(k, nv) rows for witness points ``fromto`` (k, 6): ``p1 = fromto[:, :3]`` on a
-        geom of body ``bodies[:, 0]``, ``p2 = fromto[:, 3:]`` on one of ``bodies[:, 1]``.
+        geom of body ``bodies[:, 0]``, ``p2 = fromto[:, 3:]`` on one of ``bodies[:, 1]``;
+        each row times ``sign`` (k,) if given.
         """
         model, jac, xpos = self.model, self._jac, data.xpos
-        for b in set(bodies.ravel().tolist()):
-            j = jac[self._row_of[b]]
-            mujoco.mj_jac(model, data, j[:3], j[3:], xpos[b], b)
-        points = fromto.reshape(-1, 2, 3)
+        qpos = data.qpos.tobytes()
+        if data is not self._data or qpos != self._qpos:
+            self._data, self._qpos = data, qpos
+            self._fresh[:] = False
+        at = self._row_of[bodies]  # (k, 2) rows of _jac
+        fresh = self._fresh
+        if not fresh[at].all():
+            views = self._views
+            for b in set(bodies[~fresh[at]].tolist()):
+                mujoco.mj_jacBody(model, data, *views[b], b)  # at xpos[b]
+            fresh[at] = True
+        k = len(fromto)
+        points = fromto.reshape(k, 2, 3)
         normal = points[:, 1] - points[:, 0]
         norm = np.sqrt((normal * normal).sum(axis=1))
         small = norm < MIN_NORM
         if small.any():
             norm[small] = 1.0
             normal[small] = (1.0, 0.0, 0.0)
+        if sign is not None:
+            norm *= sign  # the row's sign, carried by its normal
         normal /= norm[:, None]
-        k = len(fromto)
         r = points - xpos[bodies]  # (k, 2, 3): witness point from its body's origin
-        n = normal[:, None, :]
+        n = normal[:, None, :] * _SIDE_SIGN  # (k, 2, 3): row = side 2's term - side 1's
         weights = np.empty((k, 2, 6))
         weights[:, :, :3] = n
         weights[:, :, 3:] = (r[..., :, None] * n[..., None, :]).reshape(k, 2, 9) @ _CROSS  # r x n
-        weights *= _SIDE_SIGN
-        stacked = jac[self._row_of[bodies]].reshape(k, 12, -1)
+        stacked = jac[at].reshape(k, 12, -1)
         return (weights.reshape(k, 1, 12) @ stacked).reshape(k, -1)

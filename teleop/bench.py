@@ -122,12 +122,21 @@ class MinkSolveIK:
 
 
 def stats(times: np.ndarray) -> tuple[float, float]:
-    """(median, p99) [us]."""
+    """(median, p99) [us] over every timed step of every round."""
     return float(np.median(times)), float(np.percentile(times, 99))
 
 
+def work_tail(times: np.ndarray) -> float:
+    """p99/median of each step's fastest round (``times``: rounds x steps): the spread
+    of the work itself, the machine's noise (which rarely hits one step in every round)
+    removed.
+    """
+    fastest = np.min(times, axis=0)
+    return float(np.percentile(fastest, 99) / np.median(fastest))
+
+
 def bench_controllers(robot: Robot, twists, include_reference: bool) -> dict[str, np.ndarray]:
-    """Step times of every controller variant on one robot."""
+    """Step times [us] (rounds x steps) of every controller variant on one robot."""
     variants: dict[str, object] = {"DLS (closed form)": DLSController(robot)}
     for solver in ("daqp", "osqp", "quadprog", "proxqp"):
         if solver in qpsolvers.available_solvers:
@@ -147,7 +156,7 @@ def bench_controllers(robot: Robot, twists, include_reference: bool) -> dict[str
     for _ in range(ROUNDS):  # interleaved rounds: machine drift hits every variant alike
         for label, ctrl in variants.items():
             out[label].append(time_controller(ctrl, twists))
-    return {label: np.concatenate(t) for label, t in out.items()}
+    return {label: np.array(t) for label, t in out.items()}
 
 
 BARE = "ref: bare closed-form DLS (the lab)"
@@ -162,11 +171,20 @@ def print_table(title: str, results: dict[str, np.ndarray], base: str) -> None:
     refs = [(name, np.median(results[name])) for name in (BARE, DRAKE) if name in results]
     print(f"\n{title}")
     head = "".join(f"{'x ' + ('bare' if n == BARE else 'Drake'):>9}" for n, _ in refs)
-    print(f"  {'variant':<44}{'median us':>10}{'p99 us':>10}{'p99/med':>8}{'x DLS':>8}{head}")
+    print(
+        f"  {'variant':<44}{'median us':>10}{'p99 us':>10}{'p99/med':>8}{'work':>6}{'x DLS':>8}{head}"
+    )
     for label, t in results.items():
         med, p99 = stats(t)
         cols = "".join(f"{med / r:>9.2f}" for _, r in refs)
-        print(f"  {label:<44}{med:>10.1f}{p99:>10.1f}{p99 / med:>8.2f}{med / b:>8.2f}{cols}")
+        print(
+            f"  {label:<44}{med:>10.1f}{p99:>10.1f}{p99 / med:>8.2f}{work_tail(t):>6.2f}"
+            f"{med / b:>8.2f}{cols}"
+        )
+    print(
+        f"  work: p99/median of each step's fastest of the {ROUNDS} rounds (the spread of the "
+        "work itself, machine noise removed)"
+    )
 
 
 def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None:
@@ -196,6 +214,8 @@ def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None
             f"  Tail floor here: identical work every step ({med[NOISE]:.0f} us) has p99/median "
             f"{p99[NOISE] / med[NOISE]:.2f}: the machine's own noise, under every tail ratio."
         )
+    tails = ", ".join(f"{k.removeprefix('QP ')} {work_tail(results[k]):.2f}" for k in med if k.startswith("QP"))
+    print(f"  Tail of the work alone (p99/median of each step's fastest round): {tails}.")
     budget = 1e6 / (300.0 * RATE)
     drake = f", Drake's {med[DRAKE]:.0f} us" if DRAKE in med else ""
     print(

@@ -10,6 +10,7 @@ from tasks.collision import (
     RECOVERY_SPEED,
     SELF_MIN_DISTANCE,
     CollisionLimit,
+    collision_rows,
     make_collision_limits,
 )
 from teleop.scenarios import build_scenarios
@@ -130,6 +131,35 @@ def test_broadphase_keeps_exactly_minks_survivors(panda):
             np.testing.assert_array_equal(ours, theirs)
             kept += len(ours)
     assert kept > 0
+
+
+@pytest.mark.parametrize("arm", ["panda", "ur5e"])
+def test_the_batch_over_limits_equals_each_limits_own_rows(arm, request):
+    """``collision_rows`` (what a step uses: one batch over the robot's limits) against
+    each limit's ``compute_qp_inequalities`` stacked, on random configurations with
+    detection ranges wide enough that several limits have pairs in range."""
+    robot = request.getfixturevalue(arm)
+    ctrl = QPController(robot)
+    rng = np.random.default_rng(4)
+    limits = ctrl.collision_limits
+    both = 0
+    for _ in range(60):
+        q = robot.q_home.copy()
+        q[robot.qpos_idx] = rng.uniform(robot.q_min, robot.q_max)
+        ctrl.configuration.update(q)
+        for limit in limits:
+            limit.base_detection_distance = rng.uniform(0.05, 0.5)
+            limit.reset_motion()
+        G, h = collision_rows(limits, ctrl.configuration, DT)
+        own = [limit.compute_qp_inequalities(ctrl.configuration, DT) for limit in limits]
+        own = [c for c in own if not c.inactive]
+        if not own:
+            assert G is None and h is None
+            continue
+        both += len(own) > 1
+        np.testing.assert_allclose(G, np.vstack([c.G for c in own]), rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(h, np.concatenate([c.h for c in own]))
+    assert both > 10
 
 
 @pytest.mark.parametrize("scenario", ["stretch", "floor", "random"])

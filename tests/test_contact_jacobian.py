@@ -68,36 +68,38 @@ def test_coincident_witness_points_take_minks_normal(panda):
 
 
 def test_a_fast_arm_takes_the_batched_rows_and_they_match_minks(panda):
-    """Fast motion widens the detection range to many pairs at once: the limit then
-    builds its rows in one batch, equal to mink's (at the same witness points) to
-    rounding."""
+    """Fast motion widens the detection range to many pairs at once: the step then
+    builds the rows of all its limits in one batch, equal to mink's (at the same witness
+    points) to rounding."""
     ctrl = QPController(panda)
     captured = []
-    for limit in ctrl.collision_limits:
 
-        def spy(configuration, dt, limit=limit, compute=limit.compute_qp_inequalities):
-            constraint = compute(configuration, dt)
-            if constraint.G is not None and len(constraint.G) >= BATCH_MIN_PAIRS:
-                reach = limit.collision_detection_distance + CERTIFY_RANGE
-                captured.append(
-                    (limit, configuration.data.qpos.copy(), limit.active_pairs, constraint.G, reach)
-                )
-            return constraint
+    def spy(configuration, dt, rows=ctrl.builder.rows):
+        G, h = rows(configuration, dt)
+        pairs = [(lim, idx) for lim in ctrl.collision_limits for idx in lim.active_pairs]
+        if G is not None and len(G) >= BATCH_MIN_PAIRS:
+            reach = [lim.collision_detection_distance + CERTIFY_RANGE for lim, _ in pairs]
+            captured.append((configuration.data.qpos.copy(), pairs, G, reach))
+        return G, h
 
-        limit.compute_qp_inequalities = spy
+    ctrl.builder.rows = spy
     for twist in stream(panda)[:700]:
         ctrl.step(twist, 1 / 60)
     assert len(captured) > 5, "the stream never brought many pairs into range"
+    assert any(len({id(lim) for lim, _ in pairs}) > 1 for _, pairs, _, _ in captured)
     model = panda.model
     data = mujoco.MjData(model)
     normal, jac1, jac2 = np.empty(3), np.empty((3, model.nv)), np.empty((3, model.nv))
-    for limit, q, pairs, G, reach in captured:
+    arm = panda.dof_sel
+    for q, pairs, G, reach in captured:
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
-        for row, idx in zip(G, pairs, strict=True):
+        assert len(G) == len(pairs)
+        for row, (limit, idx), r in zip(G, pairs, reach, strict=True):
             g1, g2 = limit.geom_id_pairs[idx]
             fromto = np.empty(6)
-            dist = mujoco.mj_geomDistance(model, data, g1, g2, reach, fromto)
+            dist = mujoco.mj_geomDistance(model, data, g1, g2, r, fromto)
             ref = compute_contact_normal_jacobian(model, data, g1, g2, fromto, normal, jac1, jac2)
-            np.testing.assert_allclose(row[:], -ref if dist >= 0 else ref, rtol=0, atol=1e-12)
+            ref = (-ref if dist >= 0 else ref)[arm]
+            np.testing.assert_allclose(row, ref, rtol=0, atol=1e-12)

@@ -35,7 +35,7 @@ def _explode_distance_queries(ctrl, monkeypatch):
     def explode(configuration, dt):
         raise RuntimeError("distance query exploded")
 
-    monkeypatch.setattr(ctrl.collision_limits[0], "compute_qp_inequalities", explode)
+    monkeypatch.setattr(ctrl.collision_limits[0], "measure", explode)
 
 
 @pytest.mark.parametrize(
