@@ -214,7 +214,9 @@ def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None
             f"  Tail floor here: identical work every step ({med[NOISE]:.0f} us) has p99/median "
             f"{p99[NOISE] / med[NOISE]:.2f}: the machine's own noise, under every tail ratio."
         )
-    tails = ", ".join(f"{k.removeprefix('QP ')} {work_tail(results[k]):.2f}" for k in med if k.startswith("QP"))
+    tails = ", ".join(
+        f"{k.removeprefix('QP ')} {work_tail(results[k]):.2f}" for k in med if k.startswith("QP")
+    )
     print(f"  Tail of the work alone (p99/median of each step's fastest round): {tails}.")
     budget = 1e6 / (300.0 * RATE)
     drake = f", Drake's {med[DRAKE]:.0f} us" if DRAKE in med else ""
