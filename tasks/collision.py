@@ -78,13 +78,6 @@ _NO_ROWS = mink.Constraint()
 """What a limit with no pair in range returns (inactive; shared, never modified)."""
 
 
-def _joined(parts: list[np.ndarray]) -> np.ndarray:
-    """One index array from the broadphase's parts (no copy of a single part)."""
-    if len(parts) == 1:
-        return parts[0]
-    return np.concatenate(parts) if parts else _NO_PAIRS
-
-
 class GeomMotion:
     """Upper bounds on how fast geoms moved over the last step [m/s].
 
@@ -233,6 +226,8 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         self._witnesses = np.empty((len(self.geom_id_pairs), 6))
         """mj_geomDistance's witness points, one row per pair in range."""
         self._witness_rows = list(self._witnesses)
+        self._in_near = np.zeros(len(self.geom_id_pairs), dtype=bool)
+        """Scratch: which pairs the broadphase kept at the detection distance."""
         """Its rows as views (a list index is cheaper than an array index)."""
         self.contact_rows = ContactRows(model, self._pair_bodies.ravel())
         """Batched rows (shared by the limits of one robot: see make_collision_limits)."""
@@ -263,42 +258,29 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             self._bound = -math.inf
         self._seen = seen
 
-    def _broadphase_survivors(
-        self, data: mujoco.MjData, margin: float | None = None, reach: float | None = None
-    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    def _broadphase_survivors(self, data: mujoco.MjData, margin: float | None = None) -> np.ndarray:
         """The broadphase of mink's limit (bounding spheres, planes by signed distance;
         the same survivors) in fewer numpy calls: in-place products and row sums
         instead of einsum, the plane normals as a view, no concatenation of one part.
-        ``margin`` [m]: the detection distance by default. With ``reach`` (> margin):
-        also the pairs that survive at ``reach`` but not at ``margin`` (the band), as a
-        second array.
+        ``margin`` [m]: the detection distance by default.
         """
         if margin is None:
             margin = self.collision_detection_distance
         xpos = data.geom_xpos
-        near = [self._keep_idx] if self._keep_idx.size else []
-        band = []
+        parts = [self._keep_idx] if self._keep_idx.size else []
         if self._ss_idx.size:
             diff = xpos[self._ss_g1] - xpos[self._ss_g2]
             diff *= diff
-            squared = diff.sum(axis=1)
             bound = self._ss_rsum + margin
-            inner = squared <= bound * bound
-            near.append(self._ss_idx[inner])
-            if reach is not None:
-                bound = self._ss_rsum + reach
-                band.append(self._ss_idx[(squared <= bound * bound) & ~inner])
+            parts.append(self._ss_idx[diff.sum(axis=1) <= bound * bound])
         if self._pg_idx.size:
             normal = data.geom_xmat[self._pg_plane][:, 2::3]  # z axis: columns 2, 5, 8
             diff = xpos[self._pg_other] - xpos[self._pg_plane]
             diff *= normal
-            signed = diff.sum(axis=1)
-            inner = signed <= margin + self._pg_rother
-            near.append(self._pg_idx[inner])
-            if reach is not None:
-                band.append(self._pg_idx[(signed <= reach + self._pg_rother) & ~inner])
-        near = _joined(near)
-        return near if reach is None else (near, _joined(band))
+            parts.append(self._pg_idx[diff.sum(axis=1) <= margin + self._pg_rother])
+        if len(parts) == 1:
+            return parts[0]
+        return np.concatenate(parts) if parts else self._keep_idx
 
     def reset_motion(self) -> None:
         """Forget the previous geom positions (after a jump in configuration)."""
@@ -344,12 +326,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         nearest = reach  # a pair the broadphase drops at this margin is farther
         out_of_range = distmax - 1e-12
         geom_id_pairs = self.geom_id_pairs
-        # mink's survivors first; the pairs only the certificate's reach keeps are farther
-        # than every pair in range, so they are measured only if none is.
-        if self.certify:
-            near, band = self._broadphase_survivors(data, distmax, reach)
-        else:
-            near, band = self._broadphase_survivors(data, distmax), _NO_PAIRS
+        near = self._broadphase_survivors(data, distmax)  # mink's survivors
         for idx in near.tolist():
             geom1, geom2 = geom_id_pairs[idx]
             # Exact below ``reach`` (bit-identical to a query capped at distmax), else reach.
@@ -360,12 +337,19 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
                 continue
             distances.append(dist)
             pairs.append(idx)
-        if not pairs:
-            for idx in band.tolist():
-                geom1, geom2 = geom_id_pairs[idx]
-                dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, None)
-                if dist < nearest:
-                    nearest = dist
+        if not pairs and reach > distmax:
+            # The pairs only the certificate's reach keeps: farther than any pair in range
+            # (the nearest in range is the bound then), measured only for the bound.
+            farther = self._broadphase_survivors(data, reach)
+            if len(farther) > len(near):
+                in_near = self._in_near
+                in_near[near] = True
+                for idx in farther[~in_near[farther]].tolist():
+                    geom1, geom2 = geom_id_pairs[idx]
+                    dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, None)
+                    if dist < nearest:
+                        nearest = dist
+                in_near[near] = False
         self._bound = nearest
         if not pairs:
             self.active_pairs = _NO_PAIRS
@@ -427,7 +411,7 @@ def collision_rows(
     dist = np.concatenate([m.dist for _, m in measured])
     h = np.concatenate([m.h for _, m in measured])
     if total >= BATCH_MIN_PAIRS and all(lim.contact_rows is shared for lim, _ in measured):
-        bodies = np.concatenate([lim._pair_bodies[m.pairs] for lim, m in measured])
+        bodies = np.concatenate([lim._pair_bodies[lim.active_pairs] for lim, _ in measured])
         witnesses = np.concatenate([m.witnesses for _, m in measured])
         return shared.rows(data, bodies, witnesses, _mink_sign(dist)), h
     G = np.concatenate([lim._rows(data, m.pairs, m.witnesses, m.dist) for lim, m in measured])
