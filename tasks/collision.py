@@ -226,8 +226,6 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         self._witnesses = np.empty((len(self.geom_id_pairs), 6))
         """mj_geomDistance's witness points, one row per pair in range."""
         self._witness_rows = list(self._witnesses)
-        self._in_near = np.zeros(len(self.geom_id_pairs), dtype=bool)
-        """Scratch: which pairs the broadphase kept at the detection distance."""
         """Its rows as views (a list index is cheaper than an array index)."""
         self.contact_rows = ContactRows(model, self._pair_bodies.ravel())
         """Batched rows (shared by the limits of one robot: see make_collision_limits)."""
@@ -326,8 +324,13 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         nearest = reach  # a pair the broadphase drops at this margin is farther
         out_of_range = distmax - 1e-12
         geom_id_pairs = self.geom_id_pairs
-        near = self._broadphase_survivors(data, distmax)  # mink's survivors
-        for idx in near.tolist():
+        # Where pairs were in range last time, mink's survivors first: the pairs only the
+        # certificate's reach keeps are farther than any pair in range (the nearest in
+        # range is the bound then) and need measuring only if none is. Otherwise all at
+        # once (one broadphase). The same rows and bound either way.
+        first = distmax if self.active_pairs.size else reach
+        near = self._broadphase_survivors(data, first).tolist()
+        for idx in near:
             geom1, geom2 = geom_id_pairs[idx]
             # Exact below ``reach`` (bit-identical to a query capped at distmax), else reach.
             dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, witnesses[len(pairs)])
@@ -337,19 +340,17 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
                 continue
             distances.append(dist)
             pairs.append(idx)
-        if not pairs and reach > distmax:
-            # The pairs only the certificate's reach keeps: farther than any pair in range
-            # (the nearest in range is the bound then), measured only for the bound.
+        if not pairs and first < reach:  # the certificate's pairs, for the bound alone
             farther = self._broadphase_survivors(data, reach)
             if len(farther) > len(near):
-                in_near = self._in_near
-                in_near[near] = True
-                for idx in farther[~in_near[farther]].tolist():
+                measured = set(near)
+                for idx in farther.tolist():
+                    if idx in measured:
+                        continue
                     geom1, geom2 = geom_id_pairs[idx]
                     dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, None)
                     if dist < nearest:
                         nearest = dist
-                in_near[near] = False
         self._bound = nearest
         if not pairs:
             self.active_pairs = _NO_PAIRS

@@ -47,6 +47,7 @@ except ImportError:
 
 from .ab import build_parser as ab_parser  # noqa: E402
 from .ab import make_pair, run_one  # noqa: E402
+from .bench_collision import collision_floor, print_floor  # noqa: E402
 from .bench_refs import BareDLS, DrakeDiffIK, FixedWork, PlainMink  # noqa: E402
 from .devices import DeviceCommand  # noqa: E402
 from .scenarios import build_scenarios  # noqa: E402
@@ -434,6 +435,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     if not args.quick:
         print_targets(panda, thr["QP daqp, full safety"])
+        full = float(np.median(panda["QP daqp, full safety"]))
+        print_floor(collision_floor(robot, twists, DT), full, len(twists))
     if not args.quick and robot.name == "panda":
         iiwa = bench_controllers(load_robot("iiwa14"), twists, include_reference=False)
         print_table("iiwa 14 (7 joints, no fingers)", iiwa, "DLS (closed form)")
