@@ -181,6 +181,10 @@ class QPController(Controller):
         """Equality constraints for ``mink.build_ik`` (the reference formulation)."""
         self.builder = ArmQPBuilder(robot, self.tasks, self.limits, p.damping)
         self.backend = make_backend(p.solver)
+        # Collision rows: at most one per pair (other row limits' counts come when seen).
+        self.backend.prepare(
+            robot.n_arm, sum(len(lim.geom_id_pairs) for lim in self.collision_limits)
+        )
         self._dq = np.zeros(robot.model.nv)
         self._T_world_target = SE3.identity()
         """The frame task's target, updated in place each step."""

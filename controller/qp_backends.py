@@ -60,6 +60,11 @@ class QPBackend:
     def _solve(self, qp: ArmQP) -> np.ndarray | None:
         raise NotImplementedError
 
+    def prepare(self, n: int, max_rows: int) -> None:
+        """Get ready for QPs of ``n`` variables and up to ``max_rows`` rows (nothing to do
+        for most backends).
+        """
+
 
 DAQP_SOFT = 8
 """DAQP's ``sense`` flag of a soft constraint (may be violated, as little as it can)."""
@@ -130,6 +135,13 @@ class _OsqpProblem:
     """``A``'s values in CSC order (constant while there are no G rows)."""
 
 
+def _placeholder_qp(n: int, m: int) -> ArmQP:
+    """A QP of the given shape to set a solver up with (each step sends its own data)."""
+    G = np.zeros((m, n)) if m else None
+    h = np.ones(m) if m else None
+    return ArmQP(np.eye(n), np.zeros(n), -np.ones(n), np.ones(n), G, h)
+
+
 class OsqpBackend(QPBackend):
     """Persistent, warm-started OSQP solvers, one per constraint row count.
 
@@ -158,6 +170,8 @@ class OsqpBackend(QPBackend):
         self._x: np.ndarray | None = None
         self._cold: set[tuple[int, int]] = set()
         """Solvers whose next solve starts cold (after a reset)."""
+        self._used: set[tuple[int, int]] = set()
+        """Solvers that have solved (a solver set up but never used holds no warm start)."""
         self._p_rows = self._p_cols = np.zeros(0, dtype=int)
         """CSC order of the Hessian's upper triangle (for the variable count set up)."""
         self.setups = 0
@@ -166,8 +180,17 @@ class OsqpBackend(QPBackend):
         """Forget the warm starts: each solver's next solve starts cold (the set-up
         solvers are kept: setting one up costs ~1 ms).
         """
-        self._cold = set(self._problems)
+        self._cold = set(self._used)
         self._last = self._x = None
+
+    def prepare(self, n: int, max_rows: int) -> None:
+        """Set up the solvers for 0 to ``max_rows`` rows now (about 0.6 ms each), not at a
+        count's first step: measured on the Panda's bench stream, the first step at each
+        new count of collision rows took 0.6-0.8 ms instead of 40-90 us.
+        """
+        for m in range(max_rows + 1):
+            if (n, m) not in self._problems:
+                self._problems[(n, m)] = self._setup(_placeholder_qp(n, m), n, m)
 
     def _setup(self, qp: ArmQP, n: int, m: int) -> _OsqpProblem:
         if len(self._p_rows) != n * (n + 1) // 2:
@@ -222,6 +245,7 @@ class OsqpBackend(QPBackend):
         elif key != self._last and self._x is not None and len(self._x) == n:
             problem.solver.warm_start(x=self._x)
         self._last = key
+        self._used.add(key)
         compiled.solve()
         if compiled.info.status_val not in (1, 2):  # solved, solved inaccurate
             problem.solver.warm_start(x=np.zeros(n))

@@ -5,6 +5,7 @@ import qpsolvers
 
 from controller import DLSController, InvalidParameterError, QPController, Status
 from controller.qp_backends import DaqpBackend, OsqpBackend, QPBackend
+from teleop.bench import stream
 
 DT = 1 / 60
 
@@ -181,6 +182,26 @@ def test_osqp_keeps_one_solver_per_row_count_and_matches_daqp(panda):
     qp = ctrl.builder.build(ctrl.configuration, DT)
     assert osqp_backend.solve(qp) is not None
     assert osqp_backend.setups == len(set(row_counts))  # cold again, without a new setup
+
+
+def test_osqp_is_set_up_for_every_row_count_before_the_first_step(panda):
+    """A count of collision rows first seen mid-stream costs no setup (0.6-0.8 ms, the
+    osqp variant's worst steps), and the solvers set up ahead solve as DAQP does."""
+    ctrl = QPController(panda, solver="osqp")
+    pairs = sum(len(limit.geom_id_pairs) for limit in ctrl.collision_limits)
+    assert ctrl.backend.setups == pairs + 1  # 0 to all pairs in range
+    probe, daqp_backend = QPController(panda, solver="daqp"), DaqpBackend()
+    counts, worst = set(), 0.0
+    for twist in stream(panda)[:700]:
+        ctrl.step(twist, DT)
+        counts.add(sum(len(limit.active_pairs) for limit in ctrl.collision_limits))
+        probe.reset(ctrl.q)
+        probe.frame_task.set_target(probe.T_world_tcp)
+        qp = probe.builder.build(probe.configuration, DT)
+        worst = max(worst, float(np.abs(ctrl.backend.solve(qp) - daqp_backend.solve(qp)).max()))
+    assert len(counts) >= 5
+    assert ctrl.backend.setups == pairs + 1
+    assert worst < 1e-4  # OSQP's accuracy at eps 1e-7 (see the test above)
 
 
 def test_soft_rows_keep_the_box_and_break_the_rows_least():
