@@ -65,6 +65,12 @@ RECOVERY_SPEED = 0.05
 of the deficit per step, up to this). Measured in a 30-minute soak without it: a 0.5
 rad/s rotation held with link 6 at the floor, each row satisfied to first order, carried
 the link 6 mm into the floor (the mesh's nearest vertex kept changing)."""
+SLACK_BAND = 0.005
+"""Margin slack [m] reaches the pairs within this distance of their margin (all of it
+at the margin or inside, none from this far out). Measured in a 30-minute UR5e soak
+with the slack given to every pair: a conflict at the floor margin let a self-collision
+pair 2 cm off its margin approach at 80 mm/s, faster than the arm could brake (0.4 mm
+contact)."""
 BATCH_MIN_PAIRS = 6
 """From this many pairs in range on (over a robot's limits), their rows are built in one
 batch (:class:`~tasks.contact_jacobian.ContactRows`: one ``mj_jacBody`` per body) instead
@@ -175,11 +181,12 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     Certified skips: a full evaluation measures every pair out to ``CERTIFY_RANGE`` past
     the detection distance, which gives a lower bound on the smallest distance over all
     pairs (the nearest measured, or the range: a pair the broadphase drops at that margin
-    is farther). The pairs only that wider range keeps are measured only when no pair is
-    in range: otherwise the nearest pair in range is the bound already. While the arm moves, each new configuration lowers the bound by how far
-    the pair distances can have changed: sqrt(2) x the geom speed bound x dt (a point of
-    a geom moves at most |dc| + r |dR| <= 2 sqrt(S) of its motion row S, a pair distance
-    changes by at most the sum over its two geoms). While the bound stays at or above
+    is farther; where pairs were in range the step before, the pairs only that wider range
+    keeps are measured only if none is in range now: otherwise the nearest pair in range
+    is the bound already). While the arm moves, each new configuration lowers the bound
+    by how far the pair distances can have changed: sqrt(2) x the geom speed bound x dt
+    (a point of a geom moves at most |dc| + r |dR| <= 2 sqrt(S) of its motion row S, a
+    pair distance changes by at most the sum over its two geoms). While the bound stays at or above
     the detection distance, no pair can be in range: the step returns no rows without a
     broadphase or a distance query, the same rows a full evaluation would return.
 
@@ -201,7 +208,8 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     within the acceleration limits, and what holds and slackened margins use)."""
     margin_slack: float = 0.0
     """How much of the minimum distance [m] the approach may use this step (0 normally;
-    the controller raises it only when the limits conflict, never to the full margin)."""
+    the controller raises it only when the limits conflict, never to the full margin),
+    for the pairs at their margin (see ``SLACK_BAND``)."""
     active_pairs: np.ndarray = np.zeros(0, dtype=int)
     """Indices into ``geom_id_pairs`` of the rows the last call returned."""
     motion: GeomMotion | None = None
@@ -359,7 +367,12 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         dist = np.array(distances)
         self.active_pairs = np.array(pairs, dtype=int)
         self.min_distance = min(distances)
-        gap = dist - self.minimum_distance_from_collisions + self.margin_slack
+        gap = dist - self.minimum_distance_from_collisions
+        if self.margin_slack:
+            # Only the pairs at their margin eat into it (fading out over SLACK_BAND):
+            # slack for every pair would loosen the braking curve of pairs still
+            # approaching, and they would arrive faster than the arm can brake.
+            gap += self.margin_slack * np.clip(1.0 - gap / SLACK_BAND, 0.0, 1.0)
         braking = braking_speed(gap, self.braking_deceleration, dt) * dt
         # Inside the margin mink allows no further approach; first order that still lets
         # a rotating mesh creep in (its nearest vertex changes under the row), so here

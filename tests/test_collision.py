@@ -9,6 +9,7 @@ from tasks.collision import (
     FLOOR_MIN_DISTANCE,
     RECOVERY_SPEED,
     SELF_MIN_DISTANCE,
+    SLACK_BAND,
     CollisionLimit,
     collision_rows,
     make_collision_limits,
@@ -232,6 +233,29 @@ def test_a_halt_brakes_clear_of_the_floor(panda):
     assert min(clearance) >= 0.1 * FLOOR_MIN_DISTANCE, min(clearance)
     assert np.all(qdot_prev == 0.0)  # at rest
     assert ctrl.collision_bends > 0
+
+
+def test_margin_slack_reaches_only_the_pairs_at_their_margin(panda):
+    """Slack loosens the rows of the pairs at (or inside) their margin, not the braking
+    curve of pairs still on their way (measured in a UR5e soak: slack for every pair let
+    a pair 2 cm off its margin arrive faster than the arm could brake)."""
+    ctrl = QPController(panda)
+    ctrl.reset(np.array(_HALT_Q))  # the hand 18 mm above the floor
+    floor = next(
+        lim
+        for lim in ctrl.collision_limits
+        if lim.minimum_distance_from_collisions == FLOOR_MIN_DISTANCE
+    )
+    floor.base_detection_distance, floor.certify = 0.6, False
+    plain = floor.measure(ctrl.configuration, DT)
+    h_plain, gap = plain.h.copy(), plain.dist - FLOOR_MIN_DISTANCE
+    floor.margin_slack = 0.01
+    slack = floor.measure(ctrl.configuration, DT)
+    floor.margin_slack = 0.0
+    far, at = gap >= SLACK_BAND, gap <= 0.0
+    assert far.any() and at.any(), gap
+    np.testing.assert_array_equal(slack.h[far], h_plain[far])
+    assert np.all(slack.h[at] > h_plain[at])
 
 
 def test_the_move_home_keeps_clear_of_collisions(panda):
