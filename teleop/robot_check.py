@@ -47,6 +47,9 @@ class Recording:
     the signal Franka's limits are stated for, and that a robot checks. NaN on ticks
     without a velocity motion (idle, or the robot's own stop after an abort): each
     motion is checked on its own."""
+    fresh: list[bool] = field(default_factory=list)
+    """Whether franky's packet for that tick arrived (False: franky-sim repeated the last
+    command, the client's packet was late)."""
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -59,10 +62,12 @@ class Recording:
                 np.array(self.dq),
             )
 
-    def commanded(self) -> np.ndarray:
-        """The commanded joint velocities dq_d (N,7) [rad/s]."""
+    def commanded(self) -> tuple[np.ndarray, np.ndarray]:
+        """The commanded joint velocities dq_d (N,7) [rad/s] and which ticks carried a
+        new packet (N,).
+        """
         with self.lock:
-            return np.array(self.dq_d)
+            return np.array(self.dq_d), np.array(self.fresh, dtype=bool)
 
 
 class FrankySim:
@@ -79,20 +84,21 @@ class FrankySim:
     def __enter__(self) -> FrankySim:
         recording = self.recording
 
-        commanded = [np.full(7, np.nan)]
+        commanded = [np.full(7, np.nan), True]
 
         class _Recorder(franky_sim.SimulationServer):
             def run_once(self, realtime=True):
-                commanded[0] = np.full(7, np.nan)  # no velocity motion this tick
+                commanded[:] = [np.full(7, np.nan), True]  # no velocity motion this tick
                 super().run_once(realtime)
                 data = self.sim.robots[0].data
-                dq_d = commanded[0]
+                dq_d, fresh = commanded
                 with recording.lock:
                     recording.wall.append(time.monotonic())
                     recording.sim_time.append(float(data.time))
                     recording.q.append(data.qpos[:7].copy())
                     recording.dq.append(data.qvel[:7].copy())
                     recording.dq_d.append(dq_d)
+                    recording.fresh.append(fresh)
 
         self._sim = MujocoSimulator(enable_visualization=False)
         self._sim.__enter__()
@@ -101,7 +107,8 @@ class FrankySim:
         servo = arm.joint_velocity_control
 
         def velocity_control(target_dq, has_new_command=True):
-            commanded[0] = np.array(target_dq, float)  # what franky sent for this tick
+            # What franky sent for this tick (or the last packet again, if none arrived).
+            commanded[:] = [np.array(target_dq, float), bool(has_new_command)]
             servo(target_dq, has_new_command)
 
         arm.joint_velocity_control = velocity_control
@@ -119,6 +126,15 @@ class FrankySim:
         if server is not None:
             server.cleanup()
             self._sim.__exit__(None, None, None)
+
+
+def sent_packets(dq_d: np.ndarray, fresh: np.ndarray) -> np.ndarray:
+    """The ticks (N,) whose command franky sent: a tick that repeated the last packet
+    (the client's was late: a loaded host, no realtime kernel) is not a command of its
+    own, and the next packet's change spans both ticks. Ticks without a motion (NaN)
+    stay: they separate the motions.
+    """
+    return fresh | np.isnan(dq_d).any(axis=1)
 
 
 def tcp_tracking_error_mm(robot: Robot, q_ref: np.ndarray, q_meas: np.ndarray) -> np.ndarray:
@@ -168,6 +184,8 @@ class CheckResult:
     tracking_max_mm: float
     latency_ms: float
     ticks: int
+    late_packets: int = 0
+    """Simulator ticks that repeated franky's last packet (the next one was late)."""
 
     @property
     def ok(self) -> bool:
@@ -218,8 +236,10 @@ def run_check(
     wall, sim_t, q, dq = sim.recording.arrays()
     start = max(0, int(np.searchsorted(wall, wall0)))
     t, q, dq = sim_t[start:], q[start:], dq[start:]
-    dq_d = sim.recording.commanded()[start:]
-    limits = check_trajectory(robot, t, q, dq_d, window=0.001)
+    dq_d, fresh = sim.recording.commanded()
+    dq_d, fresh = dq_d[start:], fresh[start:]
+    sent = sent_packets(dq_d, fresh)
+    limits = check_trajectory(robot, t[sent], q[sent], dq_d[sent], window=0.001)
     measured = check_trajectory(robot, t, q, dq)
     err = tcp_tracking_error_mm(robot, log.arrays["q"], log.arrays["q_plant"])
     return CheckResult(
@@ -231,6 +251,7 @@ def run_check(
         tracking_max_mm=float(err.max()) if len(err) else float("nan"),
         latency_ms=command_latency_ms(log, sim.recording),
         ticks=len(log),
+        late_packets=int(np.count_nonzero(~sent)),
     )
 
 
@@ -256,6 +277,7 @@ def main(argv: list[str] | None = None) -> int:
         f"  TCP tracking error: RMS {result.tracking_rms_mm:.2f} mm, max {result.tracking_max_mm:.2f} mm"
     )
     print(f"  command-to-motion latency: {result.latency_ms:.1f} ms")
+    print(f"  simulator ticks without a new packet from franky: {result.late_packets}")
     print("PASS" if result.ok else "FAIL")
     return 0 if result.ok else 1
 

@@ -11,7 +11,7 @@ import pytest
 
 from controller import load_robot
 from teleop.limit_check import check_trajectory
-from teleop.robot_check import FrankySim, run_check
+from teleop.robot_check import FrankySim, run_check, sent_packets
 from teleop.session_log import load_log
 
 from .test_app import run_cli
@@ -155,3 +155,22 @@ def test_plain_dls_unfiltered_is_refused_or_breaks_the_limits(tmp_path):
     assert refused or not result.limits.ok, (result.end_reason, result.limits.lines())
     # The arm leaves the envelope: measured 26x a_max and past the velocity profile.
     assert not result.measured.ok and not result.ok
+
+
+def test_a_late_packet_is_not_read_as_a_jump_in_the_command():
+    """franky-sim repeats the last packet on a tick whose packet came late; the next
+    packet's change spans both ticks. Judged per tick, a ramp at 0.9 a_max with one late
+    packet reads 1.35 a_max; judged per packet, 0.9."""
+    fr3 = load_robot("fr3")
+    a = 0.9 * fr3.a_max
+    t = np.arange(200) * 0.001
+    dq_d = np.outer(t, a)
+    fresh = np.ones(len(t), dtype=bool)
+    dq_d[100] = dq_d[99]  # tick 100 repeated tick 99's packet
+    fresh[100] = False
+    q = np.tile(fr3.q_home[:7], (len(t), 1))
+    per_tick = check_trajectory(fr3, t, q, dq_d, window=0.001)
+    sent = sent_packets(dq_d, fresh)
+    per_packet = check_trajectory(fr3, t[sent], q[sent], dq_d[sent], window=0.001)
+    assert per_tick.acceleration_ratio == pytest.approx(1.35, abs=1e-9)
+    assert per_packet.acceleration_ratio == pytest.approx(0.9, abs=1e-9)
