@@ -143,22 +143,19 @@ class ArmQPBuilder:
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The row limits' ``G dq <= h`` on the arm columns (None, None: no row in range)."""
         parts = []
-        if self.collision_limits:  # their rows in one batch
+        if self.collision_limits:  # their rows in one batch, only pairs in range
             G, h = collision_rows(self.collision_limits, configuration, dt)
             if G is not None:
                 parts.append((G, h))
         for limit in self.other_row_limits:
             r = limit.compute_qp_inequalities(configuration, dt)
             if not r.inactive:
-                parts.append((r.G, r.h))
+                active = np.isfinite(r.h)  # mink's rows out of detection range bound nothing
+                if active.any():
+                    parts.append((r.G[active], r.h[active]))
         if not parts:
             return None, None
         if len(parts) == 1:
-            G, h = parts[0][0][:, self.arm], parts[0][1]
-        else:
-            G = np.vstack([G[:, self.arm] for G, _ in parts])
-            h = np.concatenate([h for _, h in parts])
-        active = np.isfinite(h)  # rows out of detection range bound nothing
-        if active.all():
-            return G, h
-        return (G[active], h[active]) if active.any() else (None, None)
+            return parts[0][0][:, self.arm], parts[0][1]
+        G = np.vstack([G[:, self.arm] for G, _ in parts])
+        return G, np.concatenate([h for _, h in parts])

@@ -307,9 +307,7 @@ class QPController(Controller):
             return dq_arm
         if qp.G is None or np.all(qp.G @ dq_arm <= qp.h):
             return dq_arm
-        x = self.backend.solve(qp)
-        if x is None and self.fallback_backend is not None:
-            x = self.fallback_backend.solve(qp)
+        x = self._solve_qp(qp)
         if x is None:
             x = self._solve_with_margin_slack(dt, lambda: self._nearest_qp(dq_arm, dt))
         if x is None:  # no bend keeps every row within the acceleration limits: the one
@@ -319,6 +317,14 @@ class QPController(Controller):
             return dq_arm
         self.collision_bends += 1
         return np.minimum(np.maximum(x, qp.lb), qp.ub)
+
+    def _solve_qp(self, qp: ArmQP) -> np.ndarray | None:
+        """The chosen backend, then DAQP where it fails (e.g. OSQP at max_iter)."""
+        x = self.backend.solve(qp)
+        if x is None and self.fallback_backend is not None:
+            x = self.fallback_backend.solve(qp)
+            self.fallback_solves += x is not None
+        return x
 
     def _solve_soft_rows(self, dt: float, build=None) -> np.ndarray | None:
         """The collision rows soft at 90 % of each margin, the acceleration box hard."""
@@ -332,10 +338,7 @@ class QPController(Controller):
         """
         with self._collision_rule(recover=False):
             relaxed = self.builder.build(self.configuration, dt)
-        found = self.backend.solve(relaxed)
-        if found is None and self.fallback_backend is not None:
-            found = self.fallback_backend.solve(relaxed)
-        return found
+        return self._solve_qp(relaxed)
 
     def _build_step_qp(self, dt: float):
         """A callable building the step's QP (what the relaxations rebuild by default)."""
@@ -388,10 +391,7 @@ class QPController(Controller):
         T.wxyz_xyz[4:] = target.p
         self.frame_task.transform_target_to_world = T
         qp = self.builder.build(self.configuration, dt)
-        x = self.backend.solve(qp)
-        if x is None and self.fallback_backend is not None:
-            x = self.fallback_backend.solve(qp)  # e.g. OSQP hit max_iter: DAQP is exact
-            self.fallback_solves += x is not None
+        x = self._solve_qp(qp)
         if x is None and qp.G is not None:
             # Moving apart inside a margin may not fit the acceleration box: no approach.
             x = self._solve_without_recovery(dt)

@@ -422,11 +422,11 @@ def collision_rows(
         return lim._rows(data, m.pairs, m.witnesses, m.dist), m.h
     shared = measured[0][0].contact_rows
     total = sum(len(m.pairs) for _, m in measured)
-    dist = np.concatenate([m.dist for _, m in measured])
     h = np.concatenate([m.h for _, m in measured])
     if total >= BATCH_MIN_PAIRS and all(lim.contact_rows is shared for lim, _ in measured):
         bodies = np.concatenate([lim._pair_bodies[lim.active_pairs] for lim, _ in measured])
         witnesses = np.concatenate([m.witnesses for _, m in measured])
+        dist = np.concatenate([m.dist for _, m in measured])
         return shared.rows(data, bodies, witnesses, _mink_sign(dist)), h
     G = np.concatenate([lim._rows(data, m.pairs, m.witnesses, m.dist) for lim, m in measured])
     return G, h
