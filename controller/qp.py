@@ -271,8 +271,10 @@ class QPController(Controller):
     def _collision_rule(self, recover: bool = True, slack_fraction: float | None = None):
         """Build rows under another rule: no separation demanded inside a margin
         (``recover=False``; mink's rule), the approach allowed ``slack_fraction`` of each
-        margin. Both restored on exit.
+        margin (None: the slack as it is). Both restored on exit to what they were, so
+        rules nest (a hold's rows are built under mink's rule inside a slack search).
         """
+        saved = [(limit.recover, limit.margin_slack) for limit in self.collision_limits]
         try:
             for limit in self.collision_limits:
                 limit.recover = recover
@@ -280,9 +282,8 @@ class QPController(Controller):
                     limit.margin_slack = slack_fraction * limit.minimum_distance_from_collisions
             yield
         finally:
-            for limit in self.collision_limits:
-                limit.recover = True
-                limit.margin_slack = 0.0
+            for limit, (recover_was, slack_was) in zip(self.collision_limits, saved, strict=True):
+                limit.recover, limit.margin_slack = recover_was, slack_was
 
     def _nearest_qp(self, dq_arm: np.ndarray, dt: float) -> ArmQP:
         """``min |dq - dq_arm|^2`` within the step's bounds and collision rows, no pair
@@ -350,18 +351,15 @@ class QPController(Controller):
         them; ``build()`` makes the QP (default: this step's).
         """
         build = build or self._build_step_qp(dt)
+        largest = 0.9 * max(lim.minimum_distance_from_collisions for lim in self.collision_limits)
         slack = 0.001
         while True:
             with self._collision_rule(recover=False):
                 for limit in self.collision_limits:
                     limit.margin_slack = min(slack, 0.9 * limit.minimum_distance_from_collisions)
                 relaxed = build()
-                at_most = all(
-                    lim.margin_slack >= 0.9 * lim.minimum_distance_from_collisions - 1e-12
-                    for lim in self.collision_limits
-                )
             found = self.backend.solve(relaxed)
-            if found is not None or at_most:
+            if found is not None or slack >= largest:  # at most 90 % of every margin
                 return found
             slack *= 2.0
 

@@ -285,6 +285,49 @@ def test_the_move_home_keeps_clear_of_collisions(panda):
     assert ctrl.collision_bends > 0
 
 
+def test_collision_rules_nest_and_restore_what_they_found(panda):
+    """A hold's rows are built under mink's rule inside the margin-slack search: the inner
+    rule keeps the outer slack, and each restores what it found (resetting to defaults
+    zeroed the slack the search read to know when to stop)."""
+    ctrl = QPController(panda)
+    limits = ctrl.collision_limits
+    with ctrl._collision_rule(recover=False, slack_fraction=0.5):
+        with ctrl._collision_rule(recover=False):
+            assert all(
+                lim.margin_slack == 0.5 * lim.minimum_distance_from_collisions for lim in limits
+            )
+        assert all(lim.margin_slack > 0 and not lim.recover for lim in limits)
+    assert all(lim.margin_slack == 0.0 and lim.recover for lim in limits)
+
+
+def test_a_hold_whose_slack_search_finds_nothing_ends(panda):
+    """Where no margin slack lets the bend keep the rows (here the solver fails every
+    time), the search stops at 90 % of the margins and the hold takes the soft rows: it
+    used to search forever (a UR5e soak hung in a move home)."""
+    ctrl = QPController(panda)
+    q0 = np.array(
+        [-1.448444, 1.55291, 0.881577, -3.046015, 0.790158, 2.895149, 0.010451, 0.04, 0.04]
+    )
+    ctrl.reset(q0)
+    for _ in range(30):  # under way toward the collision on the straight path
+        ctrl.move_toward(panda.q_home, DT)
+    solves = []
+
+    def failing_solve(qp):
+        solves.append(len(solves))
+        assert len(solves) < 50, "the slack search never ended"
+        return None
+
+    ctrl.backend.solve = failing_solve
+    bends = ctrl.collision_bends
+    for _ in range(20):
+        r = ctrl.move_toward(panda.q_home, DT)
+        assert np.all(np.isfinite(r.q))
+        solves.clear()
+    assert ctrl.collision_bends > bends  # the soft rows bent the steps
+    assert all(lim.margin_slack == 0.0 and lim.recover for lim in ctrl.collision_limits)
+
+
 # Recorded in the same soak: link 6 2 mm above the floor (the margin used up earlier), at
 # rest, a 0.5 rad/s rotation about x held. Each row holds to first order, but the mesh's
 # nearest vertex changes as it turns: without the recovery rule link 6 crept 4.5 mm in.
