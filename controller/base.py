@@ -112,7 +112,7 @@ class Controller(abc.ABC):
         self._jac_full = np.empty((6, robot.model.nv))
         self._unavailable = np.zeros((0, 3))
         """World axes of the rotations the arm cannot make at this pose (fewer than 6 joints)."""
-        self._inv_v_max = (1.0 / robot.v_max).tolist()
+        self._inv_v_max = 1.0 / robot.v_max
         self._underactuated = robot.n_arm < 6
         self._a_cartesian_max = robot.spec.a_cartesian_max
         self._arm = robot.dof_sel
@@ -481,9 +481,7 @@ class Controller(abc.ABC):
             pos_error=mujoco.mju_dist3(target.p, data.site_xpos[sid]),
             rot_error=quat_angle(target.quat, mat_to_quat(data.site_xmat[sid], self._quat_tcp)),
             limit_margin=min_margin,
-            vel_ratio=max(
-                [abs(v) * w for v, w in zip(qdot_arm.tolist(), self._inv_v_max, strict=True)]
-            ),
+            vel_ratio=max(map(abs, (qdot_arm * self._inv_v_max).tolist())),
             solve_time=time.perf_counter() - t0,
             twist_applied=twist,
             command_clipped=clipped,

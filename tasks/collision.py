@@ -71,11 +71,11 @@ at the margin or inside, none from this far out). Measured in a 30-minute UR5e s
 with the slack given to every pair: a conflict at the floor margin let a self-collision
 pair 2 cm off its margin approach at 80 mm/s, faster than the arm could brake (0.4 mm
 contact)."""
-BATCH_MIN_PAIRS = 6
+BATCH_MIN_PAIRS = 4
 """From this many pairs in range on (over a robot's limits), their rows are built in one
-batch (:class:`~tasks.contact_jacobian.ContactRows`: one ``mj_jacBody`` per body) instead
-of mink's two ``mj_jac`` per pair (measured on the Panda: 4.5 us per pair plus 5 against
-about 20 us for up to 10 pairs batched)."""
+batch (:class:`~tasks.contact_jacobian.ContactRows`: from ``mj_comPos``'s dof motions,
+no Jacobian call) instead of mink's two ``mj_jac`` per pair (measured on the Panda: 5 us
+per pair against 16 us plus 0.5 per pair batched)."""
 
 
 _NO_PAIRS = np.zeros(0, dtype=int)
@@ -114,6 +114,12 @@ class GeomMotion:
         """Configurations estimated since the last reset (the first has no motion)."""
         self.epoch = 0
         """Resets so far."""
+        self._sets: list[np.ndarray] = []
+        """Rows of each registered set of geoms (one per limit)."""
+        self._gather = _NO_PAIRS
+        self._starts = _NO_PAIRS
+        self._maxima: list[float] = []
+        """Per registered set: the largest squared row change of the last step."""
 
     def reset(self) -> None:
         """Forget the previous positions (after a jump in configuration)."""
@@ -122,16 +128,26 @@ class GeomMotion:
         self.updates = 0
         self.epoch += 1
 
-    def index(self, geoms: np.ndarray) -> np.ndarray:
-        """Rows of ``geoms`` in this estimate."""
-        return np.searchsorted(self.geoms, geoms)
+    def register(self, geoms: np.ndarray) -> int:
+        """Add a set of this estimate's geoms (a limit's); :meth:`speed` takes its number."""
+        self._sets.append(np.searchsorted(self.geoms, geoms))
+        self._gather = np.concatenate(self._sets)
+        self._starts = np.cumsum([0] + [len(rows) for rows in self._sets[:-1]])
+        self._set_maxima()  # the new set's, for the configuration last estimated
+        return len(self._sets) - 1
 
-    def speed(self, configuration: mink.Configuration, dt: float, rows: np.ndarray) -> float:
-        """The bound over ``rows`` for the step that led to ``configuration`` [m/s]."""
+    def _set_maxima(self) -> None:
+        """Every set's largest change at once (the limits of a robot read them in turn)."""
+        self._maxima = np.maximum.reduceat(self._squared[self._gather], self._starts).tolist()
+
+    def speed(self, configuration: mink.Configuration, dt: float, k: int) -> float:
+        """The bound over registered set ``k`` for the step that led to ``configuration``
+        [m/s].
+        """
         if configuration.data.qpos.tobytes() != self._q_prev:
             self._update(configuration)
         # sqrt(a^2 + b^2) >= (a + b) / sqrt(2): the sqrt(2) keeps it an upper bound.
-        return 2.0 * math.sqrt(2.0 * float(self._squared[rows].max())) / dt
+        return 2.0 * math.sqrt(2.0 * self._maxima[k]) / dt
 
     def _update(self, configuration: mink.Configuration) -> None:
         data = configuration.data
@@ -145,6 +161,8 @@ class GeomMotion:
             change.sum(axis=1, out=self._squared)
         else:
             self._squared[:] = 0.0
+        if self._sets:
+            self._set_maxima()
         self._has_prev = True
         self._current = 1 - self._current  # this state is the next one's previous
         self._q_prev = configuration.data.qpos.tobytes()
@@ -192,7 +210,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
 
     Rows: mink's ``compute_contact_normal_jacobian`` for a few pairs in range; from
     ``BATCH_MIN_PAIRS`` on (a fast arm widens the detection range to every pair) the
-    same rows, up to rounding, from one point Jacobian per body. A step builds the rows
+    same rows, up to rounding, from the dof motions in one batch. A step builds the rows
     of all of a robot's limits in one such batch (:func:`collision_rows` on what each
     limit's :meth:`measure` found).
     """
@@ -214,7 +232,8 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     """Indices into ``geom_id_pairs`` of the rows the last call returned."""
     motion: GeomMotion | None = None
     """The speed estimate of this limit's geoms (shared by the limits of one robot)."""
-    _motion_rows: np.ndarray | None = None
+    _motion_set: tuple[GeomMotion, int] | None = None
+    """The estimate this limit's geoms are registered with, and their set's number there."""
     certify: bool = True
     """Skip the evaluation on steps certified out of range (False: always evaluate)."""
     skipped: int = 0
@@ -235,7 +254,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """mj_geomDistance's witness points, one row per pair in range."""
         self._witness_rows = list(self._witnesses)
         """Its rows as views (a list index is cheaper than an array index)."""
-        self.contact_rows = ContactRows(model, self._pair_bodies.ravel())
+        self.contact_rows = ContactRows(model)
         """Batched rows (shared by the limits of one robot: see make_collision_limits)."""
 
     def geoms(self) -> np.ndarray:
@@ -246,9 +265,10 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """Widen the detection range by the stopping distance of the fastest geom."""
         if self.motion is None:
             self.motion = GeomMotion(self.model, self.geoms())
-        if self._motion_rows is None:
-            self._motion_rows = self.motion.index(self.geoms())
-        speed = self.motion.speed(configuration, dt, self._motion_rows)
+        registered = self._motion_set
+        if registered is None or registered[0] is not self.motion:
+            registered = self._motion_set = (self.motion, self.motion.register(self.geoms()))
+        speed = self.motion.speed(configuration, dt, registered[1])
         self._speed = speed
         stop = speed * speed / (2.0 * self.braking_deceleration)
         self.collision_detection_distance = self.base_detection_distance + stop + 2.0 * speed * dt
@@ -477,9 +497,10 @@ def make_collision_limits(
     ]
     if limits:
         motion = GeomMotion(m, np.unique(np.concatenate([lim.geoms() for lim in limits])))
-        rows = ContactRows(m, np.concatenate([lim._pair_bodies.ravel() for lim in limits]))
+        rows = ContactRows(m)
     for limit in limits:
         limit.braking_deceleration = braking_deceleration
         limit.motion = motion
+        limit._motion_set = (motion, motion.register(limit.geoms()))
         limit.contact_rows = rows
     return limits

@@ -9,8 +9,9 @@ configuration and with the same detection ranges:
   certificate off so every pair is measured);
 - mink's own ``CollisionAvoidanceLimit.compute_qp_inequalities`` on each limit (a mink
   QP with collision avoidance pays at least this);
-- the MuJoCo calls alone: one ``mj_geomDistance`` per pair the broadphase keeps and one
-  ``mj_jacBody`` per body in range (what any implementation must call).
+- the MuJoCo calls alone: one ``mj_geomDistance`` per pair the broadphase keeps (what
+  any implementation must call; the rows need no further call: see
+  :mod:`tasks.contact_jacobian`).
 """
 
 from __future__ import annotations
@@ -54,25 +55,20 @@ def _force_evaluation(limits: list[CollisionLimit]) -> None:
 
 
 def _mujoco_queries(limits: list[CollisionLimit], data: mujoco.MjData):
-    """The distance queries and body Jacobians the rows need (after the broadphase), as
-    one callable making just those MuJoCo calls.
+    """The distance queries the rows need (after the broadphase), as one callable making
+    just those MuJoCo calls.
     """
     model = limits[0].model
     queries = []
-    bodies: set[int] = set()
     for limit in limits:
         reach = limit.collision_detection_distance
         for idx in limit._broadphase_survivors(data, reach).tolist():
             queries.append((*limit.geom_id_pairs[idx], reach))
-        bodies.update(limit._pair_bodies[limit.active_pairs].ravel().tolist())
     fromto = np.empty(6)
-    jacp, jacr = np.empty((3, model.nv)), np.empty((3, model.nv))
 
     def calls() -> None:
         for g1, g2, reach in queries:
             mujoco.mj_geomDistance(model, data, g1, g2, reach, fromto)
-        for b in bodies:
-            mujoco.mj_jacBody(model, data, jacp, jacr, b)
 
     return calls
 

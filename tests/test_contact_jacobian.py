@@ -38,7 +38,7 @@ def test_rows_equal_minks_on_random_configurations(arm, request):
         for limit in ctrl.collision_limits:
             pairs, fromto, _ = _pairs_and_witnesses(limit, data)
             bodies = model.geom_bodyid[pairs]
-            ours = ContactRows(model, bodies.ravel()).rows(data, bodies, fromto.copy())
+            ours = ContactRows(model).rows(data, bodies, fromto.copy())
             theirs = np.array(
                 [
                     compute_contact_normal_jacobian(model, data, g1, g2, ft, normal, jac1, jac2)
@@ -60,7 +60,7 @@ def test_coincident_witness_points_take_minks_normal(panda):
     point = data.geom_xpos[g2].copy()
     fromto = np.concatenate([point, point])[None, :]
     bodies = model.geom_bodyid[[[g1, g2]]]
-    ours = ContactRows(model, bodies.ravel()).rows(data, bodies, fromto.copy())
+    ours = ContactRows(model).rows(data, bodies, fromto.copy())
     normal, jac1, jac2 = np.empty(3), np.empty((3, model.nv)), np.empty((3, model.nv))
     theirs = compute_contact_normal_jacobian(model, data, g1, g2, fromto[0], normal, jac1, jac2)
     np.testing.assert_allclose(ours[0], theirs, atol=1e-12)
@@ -103,3 +103,58 @@ def test_a_fast_arm_takes_the_batched_rows_and_they_match_minks(panda):
             ref = compute_contact_normal_jacobian(model, data, g1, g2, fromto, normal, jac1, jac2)
             ref = (-ref if dist >= 0 else ref)[arm]
             np.testing.assert_allclose(row, ref, rtol=0, atol=1e-12)
+
+
+_TWO_ROOTS = """
+<mujoco>
+  <worldbody>
+    <body name="a" pos="0 0 0.5">
+      <joint type="hinge" axis="0 1 0"/>
+      <geom type="capsule" size="0.05" fromto="0 0 0 0.3 0 0"/>
+      <body name="a2" pos="0.3 0 0">
+        <joint type="ball"/>
+        <geom type="box" size="0.05 0.04 0.03" pos="0.1 0 0"/>
+        <body name="a3" pos="0.2 0 0">
+          <geom type="sphere" size="0.04"/>
+        </body>
+      </body>
+    </body>
+    <body name="b" pos="0.4 0.3 0.2">
+      <freejoint/>
+      <geom type="ellipsoid" size="0.06 0.05 0.04"/>
+      <body name="b2" pos="0 0 0.15">
+        <joint type="slide" axis="0 0 1"/>
+        <geom type="cylinder" size="0.03 0.05"/>
+      </body>
+    </body>
+    <geom name="floor" type="plane" size="1 1 0.1"/>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_rows_match_mj_jac_across_joint_types_and_separate_roots():
+    """Hinge, ball, slide and free joints, a body with no joint of its own, two kinematic
+    trees (each with its own root centre of mass) and the world: the rows built from the
+    dof motions equal n^T (J(p2) - J(p1)) from mj_jac."""
+    model = mujoco.MjModel.from_xml_string(_TWO_ROOTS)
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(1)
+    geoms = list(range(model.ngeom))
+    pairs = np.array([(g1, g2) for g1 in geoms for g2 in geoms if g1 < g2])
+    rows = ContactRows(model)
+    for _ in range(5):
+        data.qpos[:] = rng.normal(size=model.nq)
+        mujoco.mj_normalizeQuat(model, data.qpos)
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        fromto = rng.normal(size=(len(pairs), 6))
+        bodies = model.geom_bodyid[pairs]
+        ours = rows.rows(data, bodies, fromto.copy())
+        jac1, jac2 = np.empty((3, model.nv)), np.empty((3, model.nv))
+        for k, ((b1, b2), ft) in enumerate(zip(bodies, fromto, strict=True)):
+            mujoco.mj_jac(model, data, jac1, None, ft[:3], b1)
+            mujoco.mj_jac(model, data, jac2, None, ft[3:], b2)
+            normal = (ft[3:] - ft[:3]) / np.linalg.norm(ft[3:] - ft[:3])
+            np.testing.assert_allclose(ours[k], normal @ (jac2 - jac1), rtol=0, atol=1e-12)
+    assert len({int(model.body_rootid[b]) for b in range(1, model.nbody)}) == 2
