@@ -7,16 +7,20 @@ floor, NaN/inf and absurd (100 m/s) commands, input stalls (no fresh command for
 0.05-0.5 s), and returns home. Counts what must never happen: joint position
 violations beyond 1e-6 rad, velocity and acceleration violations beyond solver
 tolerance, NaN, unhandled exceptions, contacts (every collision pair measured after
-every step, independently of the controller); and what is handled (QP failures -> safe
-hold).
+every step, independently of the controller), a step that does not end within
+STEP_DEADLINE (the soak stops there and names the step); and what is handled (QP
+failures -> safe hold).
 Memory: peak RSS at the end of minute 1 vs the end.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import resource
+import signal
 import sys
+import threading
 import time
 from dataclasses import asdict, dataclass
 
@@ -35,6 +39,36 @@ REL_TOL = 1e-6
 """Relative tolerance on the velocity and acceleration limits (solver tolerance)."""
 CLEARANCE_REACH = 0.1
 """Pairs farther apart than this [m] are not measured exactly by the clearance check."""
+STEP_DEADLINE = 2.0
+"""[s] a step may take before the soak calls it hung (steps take 0.1-1 ms; a hang is a
+loop that never ends: a hold's margin-slack search once looped forever)."""
+
+
+class StepHung(BaseException):
+    """A step did not end within ``STEP_DEADLINE`` (a BaseException, like
+    KeyboardInterrupt: the controller's own ``except Exception`` guards must not take it
+    for a failed solve).
+    """
+
+
+@contextlib.contextmanager
+def _step_deadlines():
+    """Within it, ``signal.setitimer(ITIMER_REAL, t)`` interrupts a step after t seconds
+    with :class:`StepHung` (main thread only: elsewhere there are no deadlines).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield False
+        return
+
+    def on_alarm(signum, frame):
+        raise StepHung
+
+    previous = signal.signal(signal.SIGALRM, on_alarm)
+    try:
+        yield True
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 class Clearance:
@@ -73,6 +107,10 @@ class SoakCounts:
     acceleration_violations: int = 0
     nan_steps: int = 0
     exceptions: int = 0
+    hung_step: int | None = None
+    """The step (0-based) that did not end within STEP_DEADLINE, or None."""
+    slowest_step_ms: float = 0.0
+    """The longest step [ms] (wall time, this machine)."""
     qp_failures_handled: int = 0
     invalid_commands_held: int = 0
     timeouts: int = 0
@@ -144,6 +182,33 @@ def command_stream(seed: int, rate: float):
             yield twist, False
 
 
+def _count_step(
+    counts: SoakCounts, r, robot: Robot, qdot_prev: np.ndarray, dt: float, clearance: Clearance
+) -> bool:
+    """Count one step's result; False if it was not finite (nothing else counted)."""
+    counts.steps += 1
+    qdot = r.qdot[robot.dof_idx]
+    if not (np.isfinite(r.q).all() and np.isfinite(qdot).all()):
+        counts.nan_steps += 1
+        return False
+    violation = max(0.0, -r.limit_margin)
+    vel = float(np.max(np.abs(qdot) / robot.v_max))
+    acc = float(np.max(np.abs(qdot - qdot_prev) / (robot.a_max * dt)))
+    counts.position_violations += violation > POS_TOL
+    counts.velocity_violations += vel > 1.0 + REL_TOL
+    counts.acceleration_violations += acc > 1.0 + REL_TOL
+    counts.worst_position_violation_rad = max(counts.worst_position_violation_rad, violation)
+    counts.worst_velocity_ratio = max(counts.worst_velocity_ratio, vel)
+    counts.worst_acceleration_ratio = max(counts.worst_acceleration_ratio, acc)
+    counts.qp_failures_handled += r.status is Status.QP_FAILED
+    counts.invalid_commands_held += r.status is Status.INVALID_COMMAND
+    counts.timeouts += r.status is Status.COMMAND_TIMEOUT
+    distance = clearance(r.q)
+    counts.min_collision_distance_m = min(counts.min_collision_distance_m, distance)
+    counts.contacts += distance <= 0.0
+    return True
+
+
 def _rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
@@ -167,43 +232,38 @@ def soak(
     stream = command_stream(seed, rate)
     clearance = Clearance(ctrl)
     t0 = time.perf_counter()
-    for k in range(n_steps):
-        twist, home = next(stream)
-        homing = (homing or home) and (twist is None or not np.any(twist))
-        try:
-            r = ctrl.move_toward(robot.q_home, dt) if homing else ctrl.step(twist, dt)
-        except Exception:
-            counts.exceptions += 1
-            continue
-        homing = homing and r.status is Status.HOMING
-        counts.steps += 1
-        qdot = r.qdot[robot.dof_idx]
-        if not (np.isfinite(r.q).all() and np.isfinite(qdot).all()):
-            counts.nan_steps += 1
-            continue
-        violation = max(0.0, -r.limit_margin)
-        vel = float(np.max(np.abs(qdot) / robot.v_max))
-        acc = float(np.max(np.abs(qdot - qdot_prev) / (robot.a_max * dt)))
-        counts.position_violations += violation > POS_TOL
-        counts.velocity_violations += vel > 1.0 + REL_TOL
-        counts.acceleration_violations += acc > 1.0 + REL_TOL
-        counts.worst_position_violation_rad = max(counts.worst_position_violation_rad, violation)
-        counts.worst_velocity_ratio = max(counts.worst_velocity_ratio, vel)
-        counts.worst_acceleration_ratio = max(counts.worst_acceleration_ratio, acc)
-        counts.qp_failures_handled += r.status is Status.QP_FAILED
-        counts.invalid_commands_held += r.status is Status.INVALID_COMMAND
-        counts.timeouts += r.status is Status.COMMAND_TIMEOUT
-        distance = clearance(r.q)
-        counts.min_collision_distance_m = min(counts.min_collision_distance_m, distance)
-        counts.contacts += distance <= 0.0
-        qdot_prev = qdot
-        if k + 1 == minute:
-            counts.rss_minute1_mib = _rss_mib()
-        if progress and (k + 1) % (10 * minute) == 0:
-            print(
-                f"  {solver}: {(k + 1) / minute:.0f} of {minutes:g} simulated minutes",
-                file=sys.stderr,
+    with _step_deadlines() as deadlines:
+        for k in range(n_steps):
+            twist, home = next(stream)
+            homing = (homing or home) and (twist is None or not np.any(twist))
+            if deadlines:
+                signal.setitimer(signal.ITIMER_REAL, STEP_DEADLINE)
+            start = time.perf_counter()
+            try:
+                r = ctrl.move_toward(robot.q_home, dt) if homing else ctrl.step(twist, dt)
+            except StepHung:
+                counts.hung_step = k  # the controller's state is half-updated: stop here
+                break
+            except Exception:
+                counts.exceptions += 1
+                continue
+            finally:
+                if deadlines:
+                    signal.setitimer(signal.ITIMER_REAL, 0.0)
+            counts.slowest_step_ms = max(
+                counts.slowest_step_ms, 1000.0 * (time.perf_counter() - start)
             )
+            homing = homing and r.status is Status.HOMING
+            if not _count_step(counts, r, robot, qdot_prev, dt, clearance):
+                continue
+            qdot_prev = r.qdot[robot.dof_idx]
+            if k + 1 == minute:
+                counts.rss_minute1_mib = _rss_mib()
+            if progress and (k + 1) % (10 * minute) == 0:
+                print(
+                    f"  {solver}: {(k + 1) / minute:.0f} of {minutes:g} simulated minutes",
+                    file=sys.stderr,
+                )
     counts.rss_end_mib = _rss_mib()
     counts.fallback_solves = ctrl.fallback_solves
     counts.margin_relaxations = ctrl.margin_relaxations
@@ -243,13 +303,19 @@ def main(argv: list[str] | None = None) -> int:
             + c.nan_steps
             + c.exceptions
             + c.contacts
+            + (c.hung_step is not None)
         )
         ok &= bad == 0 and growth < 5.0
         print(
             f"\nSoak {robot.name} {solver}: {c.steps} steps ({args.minutes:g} simulated min, {c.wall_s:.0f} s wall)"
         )
+        if c.hung_step is not None:
+            print(
+                f"  step {c.hung_step} did not end within {STEP_DEADLINE:g} s: the soak stopped "
+                f"there (reproduce: --robot {robot.name} --seed {args.seed} --solvers {solver})"
+            )
         for key, value in asdict(c).items():
-            if key not in ("solver", "steps", "wall_s"):
+            if key not in ("solver", "steps", "wall_s", "hung_step"):
                 print(
                     f"  {key:<32} {value:.6g}"
                     if isinstance(value, float)

@@ -2,6 +2,8 @@
 
 import pytest
 
+from controller import QPController
+from teleop import soak as soak_module
 from teleop.soak import soak
 
 
@@ -28,3 +30,26 @@ def test_new_arms_soak_without_violations(name, request):
     assert c.acceleration_violations == 0, c.worst_acceleration_ratio
     assert c.contacts == 0
     assert c.invalid_commands_held > 0 and c.timeouts > 0
+
+
+def test_a_step_that_never_ends_stops_the_soak_and_is_named(panda, monkeypatch):
+    """A hang (a loop that never ends: a hold's slack search once did) fails the soak at
+    that step instead of stalling it, even inside the controller's own exception guards."""
+    real_step = QPController.step
+
+    def step(self, twist, dt):
+        if self._calls == 150:
+            try:
+                while True:  # what a never-ending search looks like from outside
+                    pass
+            except Exception:  # the controller's guards: a hang is not a failed solve
+                pass
+        self._calls += 1
+        return real_step(self, twist, dt)
+
+    monkeypatch.setattr(QPController, "_calls", 0, raising=False)
+    monkeypatch.setattr(QPController, "step", step)
+    monkeypatch.setattr(soak_module, "STEP_DEADLINE", 0.2)
+    c = soak(panda, "daqp", minutes=1.0, seed=0)
+    assert c.hung_step is not None and c.steps < 200
+    assert 0 < c.slowest_step_ms < 200
