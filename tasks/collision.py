@@ -202,11 +202,13 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     is farther; where pairs were in range the step before, the pairs only that wider range
     keeps are measured only if none is in range now: otherwise the nearest pair in range
     is the bound already). While the arm moves, each new configuration lowers the bound
-    by how far the pair distances can have changed: sqrt(2) x the geom speed bound x dt
-    (a point of a geom moves at most |dc| + r |dR| <= 2 sqrt(S) of its motion row S, a
-    pair distance changes by at most the sum over its two geoms). While the bound stays at or above
-    the detection distance, no pair can be in range: the step returns no rows without a
-    broadphase or a distance query, the same rows a full evaluation would return.
+    by how far the pair distances can have changed: a point of a geom moves at most
+    |dc| + r |dR| <= 2 sqrt(S) of its motion row S, and a pair distance changes by at most
+    what its two geoms moved, so by the fastest geom on the pairs' first side plus the
+    fastest on their second (on the Panda the floor, or the slow upper links, against
+    the hand). While the bound stays at or above the detection distance, no pair can be
+    in range: the step returns no rows without a broadphase or a distance query, the
+    same rows a full evaluation would return.
 
     Rows: mink's ``compute_contact_normal_jacobian`` for a few pairs in range; from
     ``BATCH_MIN_PAIRS`` on (a fast arm widens the detection range to every pair) the
@@ -232,8 +234,9 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     """Indices into ``geom_id_pairs`` of the rows the last call returned."""
     motion: GeomMotion | None = None
     """The speed estimate of this limit's geoms (shared by the limits of one robot)."""
-    _motion_set: tuple[GeomMotion, int] | None = None
-    """The estimate this limit's geoms are registered with, and their set's number there."""
+    _motion_set: tuple[GeomMotion, int, int] | None = None
+    """The estimate this limit's geoms are registered with, and the numbers there of the
+    sets of its pairs' first and second geoms."""
     certify: bool = True
     """Skip the evaluation on steps certified out of range (False: always evaluate)."""
     skipped: int = 0
@@ -243,6 +246,9 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     _seen: tuple[int, int] = (-1, -1)
     """(epoch, updates) of the motion estimate when the bound was last brought forward."""
     _speed: float = 0.0
+    """Speed bound of the fastest geom [m/s] (what the detection distance widens with)."""
+    _closing: float = 0.0
+    """Bound on how fast any pair distance changed over the last step [m/s]."""
 
     def __init__(self, model: mujoco.MjModel, *args, **kwargs):
         super().__init__(model, *args, **kwargs)
@@ -261,14 +267,24 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """The geoms of this limit's pairs (sorted, unique)."""
         return np.unique(np.array(self.geom_id_pairs, dtype=int).ravel())
 
+    def register_motion(self, motion: GeomMotion) -> None:
+        """Take ``motion`` as this limit's speed estimate (it must cover its geoms)."""
+        pairs = np.array(self.geom_id_pairs, dtype=int).reshape(-1, 2)
+        first, second = (motion.register(np.unique(side)) for side in pairs.T)
+        self.motion, self._motion_set = motion, (motion, first, second)
+
     def _update_detection_distance(self, configuration: mink.Configuration, dt: float) -> None:
         """Widen the detection range by the stopping distance of the fastest geom."""
         if self.motion is None:
             self.motion = GeomMotion(self.model, self.geoms())
-        registered = self._motion_set
-        if registered is None or registered[0] is not self.motion:
-            registered = self._motion_set = (self.motion, self.motion.register(self.geoms()))
-        speed = self.motion.speed(configuration, dt, registered[1])
+        if self._motion_set is None or self._motion_set[0] is not self.motion:
+            self.register_motion(self.motion)
+        motion, first, second = self._motion_set
+        speed_first = motion.speed(configuration, dt, first)
+        speed_second = motion.speed(configuration, dt, second)
+        speed = max(speed_first, speed_second)
+        # A point of a geom moved at most speed * dt / sqrt(2) (2 sqrt(S) of its row).
+        self._closing = (speed_first + speed_second) / math.sqrt(2.0)
         self._speed = speed
         stop = speed * speed / (2.0 * self.braking_deceleration)
         self.collision_detection_distance = self.base_detection_distance + stop + 2.0 * speed * dt
@@ -279,7 +295,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """
         seen = (self.motion.epoch, self.motion.updates)
         if seen == (self._seen[0], self._seen[1] + 1):
-            self._bound -= math.sqrt(2.0) * self._speed * dt
+            self._bound -= self._closing * dt
         elif seen != self._seen:
             self._bound = -math.inf
         self._seen = seen
@@ -500,7 +516,6 @@ def make_collision_limits(
         rows = ContactRows(m)
     for limit in limits:
         limit.braking_deceleration = braking_deceleration
-        limit.motion = motion
-        limit._motion_set = (motion, motion.register(limit.geoms()))
+        limit.register_motion(motion)
         limit.contact_rows = rows
     return limits
