@@ -51,7 +51,7 @@ class HudPanel:
                 viser.uplot.Series(label="500", stroke="#ec1c24", width=1, dash=[6, 4]),
             ),
             scales={"x": viser.uplot.Scale(time=False), "y": viser.uplot.Scale(distr=3, log=10)},
-            title="cond(J) of the translational Jacobian",
+            title="cond(J) of the TCP Jacobian [v; w]",
             aspect=1.6,
         )
 
