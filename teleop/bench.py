@@ -219,6 +219,18 @@ def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None
         f"{k.removeprefix('QP ')} {work_tail(results[k]):.2f}" for k in med if k.startswith("QP")
     )
     print(f"  Tail of the work alone (p99/median of each step's fastest round): {tails}.")
+    if DRAKE in med:
+        drake_work = float(np.median(np.min(results[DRAKE], axis=0)))
+        work = ", ".join(
+            f"{k.removeprefix('QP ')} {np.median(np.min(results[k], axis=0)) / drake_work:.2f}"
+            for k in ("QP daqp", "QP daqp, full safety", "QP osqp, full safety")
+        )
+        print(
+            f"  Medians of the work alone, x Drake's ({drake_work:.0f} us): {work}. A full-safety "
+            "step's cost is bimodal (steps that evaluate a collision limit or look ahead at a "
+            "singularity cost 10-50 us more than the rest), so its raw median, near the edge of "
+            "the cheaper mode, moves with the machine's noise more than the others."
+        )
     budget = 1e6 / (300.0 * RATE)
     drake = f", Drake's {med[DRAKE]:.0f} us" if DRAKE in med else ""
     print(
