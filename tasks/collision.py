@@ -115,7 +115,7 @@ class GeomMotion:
         self.epoch = 0
         """Resets so far."""
         self._sets: list[np.ndarray] = []
-        """Rows of each registered set of geoms (one per limit)."""
+        """Rows of each registered set of geoms (two per limit: its pairs' two sides)."""
         self._gather = _NO_PAIRS
         self._starts = _NO_PAIRS
         self._maxima: list[float] = []
@@ -129,7 +129,9 @@ class GeomMotion:
         self.epoch += 1
 
     def register(self, geoms: np.ndarray) -> int:
-        """Add a set of this estimate's geoms (a limit's); :meth:`speed` takes its number."""
+        """Add a set of this estimate's geoms (one side of a limit's pairs); :meth:`speed`
+        takes its number.
+        """
         self._sets.append(np.searchsorted(self.geoms, geoms))
         self._gather = np.concatenate(self._sets)
         self._starts = np.cumsum([0] + [len(rows) for rows in self._sets[:-1]])

@@ -33,6 +33,7 @@ from .devices import DEVICES, CommandSource, DeviceError, ScriptSource
 from .devices.browser import BrowserControl, BrowserSource
 from .devices.pick_demo import PickDemoSource
 from .episodes import Episodes
+from .gc_pauses import freeze_setup, release_setup
 from .hud import TextOverlay, draw_markers, hud_lines
 from .keymap import bindings_text
 from .outputs import OutputError, check_writable
@@ -463,6 +464,7 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
             web.stop()
         raise
     code, reason = 0, "error"
+    freeze_setup()  # no full garbage collection over the setup inside the loop
     try:
         if args.script:
             reason = run_scripted(session, args.duration, args.inject_fault)
@@ -511,6 +513,7 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
             web.stop()
         if not write_outputs(session, paths, args.rate, reason) and code == 0:
             code = 1
+        release_setup()
         print(f"Session ended: {reason}", flush=True)
     return code, viewer
 

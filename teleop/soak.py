@@ -31,6 +31,7 @@ from controller import QPController, Robot, Status, load_robot
 from controller.registry import ROBOTS
 
 from .devices.base import FULL_SPEED
+from .gc_pauses import freeze_setup, release_setup
 from .keymap import MOTION_KEYS, twist_from_keys
 
 POS_TOL = 1e-6
@@ -231,6 +232,7 @@ def soak(
     homing = False
     stream = command_stream(seed, rate)
     clearance = Clearance(ctrl)
+    freeze_setup()  # as the app does before its loop
     t0 = time.perf_counter()
     with _step_deadlines() as deadlines:
         for k in range(n_steps):
@@ -264,6 +266,7 @@ def soak(
                     f"  {solver}: {(k + 1) / minute:.0f} of {minutes:g} simulated minutes",
                     file=sys.stderr,
                 )
+    release_setup()
     counts.rss_end_mib = _rss_mib()
     counts.fallback_solves = ctrl.fallback_solves
     counts.margin_relaxations = ctrl.margin_relaxations

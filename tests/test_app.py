@@ -1,5 +1,6 @@
 """The teleop command line, headless: scripts, outputs, errors."""
 
+import gc
 import os
 import subprocess
 import sys
@@ -7,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+from teleop import app
 from teleop.app import main
 from teleop.session_log import load_log
 
@@ -231,3 +233,26 @@ def test_stalled_input_in_a_replayed_log_times_out(tmp_path):
     status = load_log(tmp_path / "b.npz").arrays["status"]
     assert Status.COMMAND_TIMEOUT.value in status[107:160]
     assert Status.COMMAND_TIMEOUT.value not in status[:100]
+
+
+def test_the_loop_runs_with_the_setup_out_of_the_collectors_sweeps(tmp_path, monkeypatch):
+    """The session exists before the loop: a full collection over the setup's objects
+    (27 ms in a soak, two 60 Hz ticks) must not run inside it, so the loop starts with
+    them frozen out of the collector; after the session they are collectable again."""
+    seen = {}
+    real = app.run_scripted
+
+    def spy(session, *args):
+        swept = gc.get_objects()  # the frozen are not among them
+        seen["session swept"] = any(o is session for o in swept)
+        seen["model data swept"] = any(o is session.plant for o in swept)
+        return real(session, *args)
+
+    monkeypatch.setattr(app, "run_scripted", spy)
+    gc.unfreeze()
+    code = main(
+        ["--script", "circle", "--log", str(tmp_path / "s"), "--plot", str(tmp_path / "c.png")]
+    )
+    assert code == 0
+    assert seen == {"session swept": False, "model data swept": False}
+    assert gc.get_freeze_count() == 0
