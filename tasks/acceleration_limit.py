@@ -131,7 +131,8 @@ class AccelerationLimit(mink.Limit):
         dv = self._dv
         v_hi = self.qdot_prev + dv
         v_lo = self.qdot_prev - dv
-        if gaps.min() < self._braking_range:  # some joint could not stop from full speed
+        # Some joint could not stop from full speed (14 floats: plain Python is fastest).
+        if min(gaps.tolist()) < self._braking_range:
             n = len(q)
             v_brake = braking_speed(gaps, self._a2, dt)
             v_hi = np.minimum(v_hi, v_brake[:n])

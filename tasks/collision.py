@@ -120,6 +120,9 @@ class GeomMotion:
         self._starts = _NO_PAIRS
         self._maxima: list[float] = []
         """Per registered set: the largest squared row change of the last step."""
+        self._speeds: list[float] = []
+        self._speeds_dt: float | None = None
+        """The step ``_speeds`` were computed for (None: not since the last update)."""
 
     def reset(self) -> None:
         """Forget the previous positions (after a jump in configuration)."""
@@ -129,27 +132,31 @@ class GeomMotion:
         self.epoch += 1
 
     def register(self, geoms: np.ndarray) -> int:
-        """Add a set of this estimate's geoms (one side of a limit's pairs); :meth:`speed`
-        takes its number.
+        """Add a set of this estimate's geoms (one side of a limit's pairs); its number
+        indexes :meth:`speeds`.
         """
         self._sets.append(np.searchsorted(self.geoms, geoms))
         self._gather = np.concatenate(self._sets)
         self._starts = np.cumsum([0] + [len(rows) for rows in self._sets[:-1]])
         self._set_maxima()  # the new set's, for the configuration last estimated
+        self._speeds_dt = None
         return len(self._sets) - 1
 
     def _set_maxima(self) -> None:
         """Every set's largest change at once (the limits of a robot read them in turn)."""
         self._maxima = np.maximum.reduceat(self._squared[self._gather], self._starts).tolist()
 
-    def speed(self, configuration: mink.Configuration, dt: float, k: int) -> float:
-        """The bound over registered set ``k`` for the step that led to ``configuration``
-        [m/s].
+    def speeds(self, configuration: mink.Configuration, dt: float) -> list[float]:
+        """The bound of every registered set (by number) for the step of ``dt`` [s] that
+        led to ``configuration`` [m/s]; computed once per configuration.
         """
         if configuration.data.qpos.tobytes() != self._q_prev:
             self._update(configuration)
-        # sqrt(a^2 + b^2) >= (a + b) / sqrt(2): the sqrt(2) keeps it an upper bound.
-        return 2.0 * math.sqrt(2.0 * self._maxima[k]) / dt
+        if dt != self._speeds_dt:
+            # sqrt(a^2 + b^2) >= (a + b) / sqrt(2): the sqrt(2) keeps it an upper bound.
+            self._speeds = [2.0 * math.sqrt(2.0 * m) / dt for m in self._maxima]
+            self._speeds_dt = dt
+        return self._speeds
 
     def _update(self, configuration: mink.Configuration) -> None:
         data = configuration.data
@@ -165,6 +172,7 @@ class GeomMotion:
             self._squared[:] = 0.0
         if self._sets:
             self._set_maxima()
+        self._speeds_dt = None
         self._has_prev = True
         self._current = 1 - self._current  # this state is the next one's previous
         self._q_prev = configuration.data.qpos.tobytes()
@@ -282,8 +290,8 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         if self._motion_set is None or self._motion_set[0] is not self.motion:
             self.register_motion(self.motion)
         motion, first, second = self._motion_set
-        speed_first = motion.speed(configuration, dt, first)
-        speed_second = motion.speed(configuration, dt, second)
+        speeds = motion.speeds(configuration, dt)
+        speed_first, speed_second = speeds[first], speeds[second]
         speed = max(speed_first, speed_second)
         # A point of a geom moved at most speed * dt / sqrt(2) (2 sqrt(S) of its row).
         self._closing = (speed_first + speed_second) / math.sqrt(2.0)
