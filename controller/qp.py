@@ -358,7 +358,7 @@ class QPController(Controller):
                 for limit in self.collision_limits:
                     limit.margin_slack = min(slack, 0.9 * limit.minimum_distance_from_collisions)
                 relaxed = build()
-            found = self.backend.solve(relaxed)
+            found = self._solve_qp(relaxed)
             if found is not None or slack >= largest:  # at most 90 % of every margin
                 return found
             slack *= 2.0
@@ -374,7 +374,7 @@ class QPController(Controller):
             else:
                 qp.lb = np.minimum(np.maximum(hard_lb, centre - widen * half), hard_ub)
                 qp.ub = np.maximum(np.minimum(hard_ub, centre + widen * half), qp.lb)
-            x = self.backend.solve(qp)
+            x = self._solve_qp(qp)
             if x is not None:
                 return x
         return None

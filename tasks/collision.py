@@ -271,7 +271,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         self._witness_rows = list(self._witnesses)
         """Its rows as views (a list index is cheaper than an array index)."""
         self.contact_rows = ContactRows(model)
-        """Batched rows (shared by the limits of one robot: see make_collision_limits)."""
+        """Batched rows (stateless; one instance serves the limits of one robot)."""
 
     def geoms(self) -> np.ndarray:
         """The geoms of this limit's pairs (sorted, unique)."""
@@ -455,9 +455,9 @@ def collision_rows(
     limits: list[CollisionLimit], configuration: mink.Configuration, dt: float
 ) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
     """``G dq <= h`` of several limits (None, None: no pair in range): the rows each
-    limit's ``compute_qp_inequalities`` returns, stacked, with the rows of limits that
-    share one :class:`ContactRows` built in one batch once they reach
-    ``BATCH_MIN_PAIRS`` together.
+    limit's ``compute_qp_inequalities`` returns, stacked, with the rows of limits on one
+    model built in one batch (:class:`ContactRows`) once they reach ``BATCH_MIN_PAIRS``
+    together.
     """
     measured = [(lim, m) for lim in limits if (m := lim.measure(configuration, dt)) is not None]
     if not measured:
@@ -469,7 +469,7 @@ def collision_rows(
     shared = measured[0][0].contact_rows
     total = sum(len(m.pairs) for _, m in measured)
     h = np.concatenate([m.h for _, m in measured])
-    if total >= BATCH_MIN_PAIRS and all(lim.contact_rows is shared for lim, _ in measured):
+    if total >= BATCH_MIN_PAIRS and all(lim.model is shared.model for lim, _ in measured):
         bodies = np.concatenate([lim._pair_bodies[lim.active_pairs] for lim, _ in measured])
         witnesses = np.concatenate([m.witnesses for _, m in measured])
         dist = np.concatenate([m.dist for _, m in measured])

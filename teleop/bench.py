@@ -127,12 +127,16 @@ def stats(times: np.ndarray) -> tuple[float, float]:
     return float(np.median(times)), float(np.percentile(times, 99))
 
 
-def work_tail(times: np.ndarray) -> float:
-    """p99/median of each step's fastest round (``times``: rounds x steps): the spread
-    of the work itself, the machine's noise (which rarely hits one step in every round)
-    removed.
+def fastest_round(times: np.ndarray) -> np.ndarray:
+    """Each step's fastest round (``times``: rounds x steps) [us]: the work itself, the
+    machine's noise (which rarely hits one step in every round) removed.
     """
-    fastest = np.min(times, axis=0)
+    return np.min(times, axis=0)
+
+
+def work_tail(times: np.ndarray) -> float:
+    """p99/median of each step's fastest round: the spread of the work itself."""
+    fastest = fastest_round(times)
     return float(np.percentile(fastest, 99) / np.median(fastest))
 
 
@@ -220,9 +224,9 @@ def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None
     )
     print(f"  Tail of the work alone (p99/median of each step's fastest round): {tails}.")
     if DRAKE in med:
-        drake_work = float(np.median(np.min(results[DRAKE], axis=0)))
+        drake_work = float(np.median(fastest_round(results[DRAKE])))
         work = ", ".join(
-            f"{k.removeprefix('QP ')} {np.median(np.min(results[k], axis=0)) / drake_work:.2f}"
+            f"{k.removeprefix('QP ')} {np.median(fastest_round(results[k])) / drake_work:.2f}"
             for k in ("QP daqp", "QP daqp, full safety", "QP osqp, full safety")
         )
         print(
