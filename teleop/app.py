@@ -70,7 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--device",
         choices=sorted(DEVICES),
-        default="keyboard",
+        default=None,
         help="input device (default keyboard; see the README for each device's map)",
     )
     p.add_argument(
@@ -357,14 +357,17 @@ def make_source(
 ) -> CommandSource:
     """The command source the flags ask for (a script, the page, or an interactive device)."""
     if args.script:
-        if args.web:
-            raise TeleopIKError("--web is a device: drop --script (or --web)")
+        if args.web or args.device:
+            flag = "--web" if args.web else "--device"
+            raise TeleopIKError(f"{flag} is a command source, so is --script: drop one")
         return resolve_script(args.script, robot, args.rate, scene, args.episodes)
     if args.web:
+        if args.device:
+            raise TeleopIKError("--web is the command source (the page): drop --device")
         return BrowserSource(BrowserControl())
     if not args.headless:
         check_display()
-    return DEVICES[args.device]()
+    return DEVICES[args.device or "keyboard"]()
 
 
 def scene_observer(session: Session, scene: PickCube):

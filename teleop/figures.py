@@ -17,6 +17,7 @@
 
 from __future__ import annotations
 
+import argparse
 import importlib.util
 import shutil
 import subprocess
@@ -41,6 +42,11 @@ def dataset_figure(out: str, tmp: str) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Regenerate the figures; return non-zero if any step failed."""
+    parser = argparse.ArgumentParser(
+        prog="python -m teleop.figures",
+        description="Regenerate every committed figure and table in figures/ (a few minutes).",
+    )
+    parser.parse_args(argv)  # no options: anything else is a one-line error
     out = "figures"
     code = ab.main(["--scenario", "all", "--out", out])
     for robot in ("ur5e", "so_arm100"):

@@ -153,9 +153,17 @@ def test_unknown_script_and_bad_log_are_one_line_errors(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1
 
 
-def test_web_and_script_together_is_a_one_line_error():
-    r = run_cli("--web", "--script", "day3")
-    assert r.returncode == 1 and "--web is a device" in r.stderr
+@pytest.mark.parametrize(
+    "flags, says",
+    [
+        (("--web", "--script", "day3"), "--web is a command source, so is --script"),
+        (("--device", "gamepad", "--script", "day3"), "--device is a command source"),
+        (("--web", "--device", "spacemouse"), "drop --device"),
+    ],
+)
+def test_two_command_sources_are_a_one_line_error(flags, says):
+    r = run_cli(*flags)
+    assert r.returncode == 1 and says in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
 
 
