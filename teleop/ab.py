@@ -20,6 +20,7 @@ from controller import DLSController, QPController, Robot, TeleopIKError, load_r
 from .ab_metrics import RunSummary, summarize
 from .ab_report import plot_overview, plot_scenario, write_tables
 from .cli_args import add_controller_options, non_negative
+from .outputs import check_writable_folder
 from .plants import PhysicsPlant
 from .scenarios import Scenario, build_scenarios, scenario_names
 from .scripts import from_log
@@ -213,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
             scenarios = [Scenario(name, f"replay of {args.log}", from_log(log))]
         else:
             scenarios = select_scenarios(args.scenario, args.rate, robot)
-        out = pathlib.Path(args.out)
+        out = check_writable_folder(args.out)
         rows = run_ab(robot, scenarios, args, out)
     except TeleopIKError as exc:
         print(f"teleop.ab: error: {exc}", file=sys.stderr)

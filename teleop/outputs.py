@@ -12,6 +12,20 @@ class OutputError(TeleopIKError):
     """An output path cannot be written."""
 
 
+def _probe_folder(path: pathlib.Path) -> None:
+    """Raise OSError (or OutputError) unless a file can be created where ``path`` (a
+    folder, existing or not) is or will be: in its nearest existing ancestor, which must
+    be a folder.
+    """
+    parent = path
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputError(f"{parent} is not a folder")
+    with tempfile.NamedTemporaryFile(dir=parent, prefix=".write-check-"):
+        pass
+
+
 def check_writable(path: str | pathlib.Path, what: str = "output") -> pathlib.Path:
     """Raise OutputError unless ``path`` can be created or overwritten.
 
@@ -28,13 +42,25 @@ def check_writable(path: str | pathlib.Path, what: str = "output") -> pathlib.Pa
             with open(path, "ab"):
                 pass  # opened for appending: writable, content untouched
             return path
-        parent = path.parent
-        while not parent.exists():
-            parent = parent.parent
-        if not parent.is_dir():
-            raise OutputError(f"cannot write the {what} to {path}: {parent} is not a folder")
-        with tempfile.NamedTemporaryFile(dir=parent, prefix=".write-check-"):
-            pass
+        _probe_folder(path.parent)
+    except OutputError as exc:
+        raise OutputError(f"cannot write the {what} to {path}: {exc}") from None
     except OSError as exc:
         raise OutputError(f"cannot write the {what} to {path}: {exc.strerror or exc}") from None
+    return path
+
+
+def check_writable_folder(path: str | pathlib.Path, what: str = "output folder") -> pathlib.Path:
+    """Raise OutputError unless files can be written into the folder ``path`` (missing
+    folders are created when the first file is written).
+    """
+    path = pathlib.Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"the {what} {path} is a file: give a folder")
+    try:
+        _probe_folder(path)
+    except OutputError as exc:
+        raise OutputError(f"cannot write into the {what} {path}: {exc}") from None
+    except OSError as exc:
+        raise OutputError(f"cannot write into the {what} {path}: {exc.strerror or exc}") from None
     return path

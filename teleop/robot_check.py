@@ -11,6 +11,7 @@ command-to-motion latency. Run it before flying a real FR3 with new settings.
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import pathlib
 import subprocess
 import sys
@@ -276,16 +277,40 @@ def run_check(
     )
 
 
+def loopback_host(text: str) -> str:
+    """``--host``: a loopback address (the check serves a simulated robot on it)."""
+    try:
+        loopback = text == "localhost" or ipaddress.ip_address(text).is_loopback
+    except ValueError:
+        loopback = False
+    if not loopback:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a loopback address: the check serves its own simulated FR3 on "
+            "127.0.0.0/8 or ::1 (a real arm: python -m teleop --plant franky --host ADDRESS)"
+        )
+    return text
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the check and print the report; exit 1 if a limit was violated."""
     p = argparse.ArgumentParser(prog="python -m teleop.robot_check", description=__doc__)
-    p.add_argument("--host", default="127.0.0.1", help="loopback address for franky-sim")
+    p.add_argument(
+        "--host", type=loopback_host, default="127.0.0.1", help="loopback address for franky-sim"
+    )
     p.add_argument("--controller", choices=["qp", "dls"], default="qp")
     args = p.parse_args(argv)
     extra = () if args.controller == "qp" else (
         "--controller", "dls", "--allow-dls-on-robot", "--unsafe-no-limit-filter",
     )  # fmt: skip
-    result = run_check(args.host, extra)
+    try:
+        result = run_check(args.host, extra)
+    except OSError as e:  # franky-sim could not serve there (its port taken, no such address)
+        print(
+            f"robot_check: error: cannot serve franky-sim at {args.host}: {e} (another check or "
+            "franky-sim running? stop it, or pick another loopback address, e.g. 127.0.0.2)",
+            file=sys.stderr,
+        )
+        return 2
     print(f"\nRobot check ({args.controller}) on franky-sim at {args.host}: {result.ticks} ticks, "
           f"exit {result.exit_code}, ended: {result.end_reason}")  # fmt: skip
     print("  franky's 1 kHz command (dq_d), against Franka's limits:")

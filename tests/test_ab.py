@@ -100,3 +100,15 @@ def test_replaying_a_teleop_log(panda, tmp_path):
 def test_unknown_scenario_is_an_error(capsys):
     assert ab_main(["--scenario", "circle,moon"]) == 1
     assert "unknown scenario 'moon'" in capsys.readouterr().err
+
+
+def test_an_unwritable_output_folder_is_a_one_line_error_before_any_run(tmp_path, capsys):
+    not_a_folder = tmp_path / "summary.md"
+    not_a_folder.write_text("keep me")
+    assert ab_main(["--scenario", "circle", "--out", str(not_a_folder / "figures")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("teleop.ab: error: cannot write into the output folder")
+    assert f"{not_a_folder} is not a folder" in err and err.count("\n") == 1
+    assert ab_main(["--scenario", "circle", "--out", str(not_a_folder)]) == 1
+    assert "is a file: give a folder" in capsys.readouterr().err
+    assert not_a_folder.read_text() == "keep me"
