@@ -24,6 +24,7 @@ from .camera import workspace_camera
 from .cli_args import (
     add_controller_options,
     bind_address,
+    fraction,
     mp4_path,
     port_number,
     positive,
@@ -154,7 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--dynamics-factor",
-        type=positive,
+        type=fraction,
         default=0.5,
         help="fraction of the published velocity and acceleration limits used on a real arm "
         "(franky's relative dynamics factor; default 0.5)",
@@ -401,7 +402,7 @@ def make_plant(args: argparse.Namespace, robot: Robot) -> Plant:
         realtime=not args.no_realtime,
         limit_filter=not args.unsafe_no_limit_filter,
         tracking_threshold=args.tracking_threshold,
-        dynamics_factor=min(args.dynamics_factor, 1.0),
+        dynamics_factor=args.dynamics_factor,
     )
 
 

@@ -34,6 +34,14 @@ def non_negative(text: str) -> float:
     return value
 
 
+def fraction(text: str) -> float:
+    """A finite number in (0, 1]."""
+    value = positive(text)
+    if value > 1.0:
+        raise argparse.ArgumentTypeError(f"must be a fraction in (0, 1], got {text!r}")
+    return value
+
+
 def rate(text: str) -> float:
     """A control rate in [Hz], 1 to 2000."""
     value = positive(text)

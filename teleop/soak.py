@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass
 
 import mujoco
 import numpy as np
+import qpsolvers
 
 from controller import QPController, Robot, Status, load_robot
 from controller.registry import ROBOTS
@@ -294,6 +295,14 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if not (np.isfinite(args.minutes) and args.minutes > 0):
         p.error("--minutes must be > 0")
+    if args.seed < 0:
+        p.error(f"--seed must be >= 0, got {args.seed}")
+    unknown = [s for s in args.solvers.split(",") if s not in qpsolvers.available_solvers]
+    if unknown:
+        p.error(
+            f"--solvers: {', '.join(map(repr, unknown))} not installed; "
+            f"available: {', '.join(sorted(qpsolvers.available_solvers))}"
+        )
     robot = load_robot(args.robot)
     ok = True
     for solver in args.solvers.split(","):

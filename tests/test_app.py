@@ -264,3 +264,9 @@ def test_the_loop_runs_with_the_setup_out_of_the_collectors_sweeps(tmp_path, mon
     assert code == 0
     assert seen == {"session swept": False, "model data swept": False}
     assert gc.get_freeze_count() == 0
+
+
+def test_a_dynamics_factor_above_one_is_refused_not_capped():
+    r = run_cli("--script", "day3", "--dynamics-factor", "1.5")
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines()[-1].endswith("must be a fraction in (0, 1], got '1.5'")

@@ -53,3 +53,18 @@ def test_a_step_that_never_ends_stops_the_soak_and_is_named(panda, monkeypatch):
     c = soak(panda, "daqp", minutes=1.0, seed=0)
     assert c.hung_step is not None and c.steps < 200
     assert 0 < c.slowest_step_ms < 200
+
+
+@pytest.mark.parametrize(
+    "flags, says",
+    [
+        (["--solvers", "daqp,qpoases9"], "'qpoases9' not installed"),
+        (["--seed", "-1"], "--seed must be >= 0"),
+        (["--minutes", "nan"], "--minutes must be > 0"),
+    ],
+)
+def test_bad_values_are_one_line_errors_before_any_step(flags, says, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        soak_module.main(["--minutes", "0.01", *flags])
+    assert exit_.value.code == 2
+    assert says in capsys.readouterr().err.strip().splitlines()[-1]
