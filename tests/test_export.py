@@ -19,6 +19,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from controller import load_robot
+from teleop.dataset import preview
 from teleop.dataset.frames import frame_ticks
 from teleop.dataset.stats import aggregate, feature_stats
 from teleop.scenes import PickCube
@@ -326,3 +327,23 @@ def test_a_success_the_scene_did_not_confirm_is_kept_with_a_note(tmp_path, sessi
     assert "episode 0 was ended as a success but the scene's success test did not hold" in r.stderr
     info = json.loads((tmp_path / "ds/meta/info.json").read_text())
     assert info["total_episodes"] == 2  # kept: the operator's call
+
+
+def test_preview_draws_the_frames_and_refuses_a_broken_dataset_in_one_line(dataset, tmp_path):
+    out = tmp_path / "frames.png"
+    assert preview.main([str(dataset), "--frames", "3", "--out", str(out)]) == 0
+    assert out.stat().st_size > 10_000
+    broken = tmp_path / "broken"
+    subprocess.run(["cp", "-r", str(dataset), str(broken)], check=True)
+    (broken / "videos/observation.images.front/chunk-000/file-000.mp4").unlink()
+    r = run("teleop.dataset.preview", broken, "--out", tmp_path / "b.png")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert "no such file" in r.stderr and "observation.images.front" in r.stderr
+    info = json.loads((broken / "meta/info.json").read_text())
+    del info["features"]
+    (broken / "meta/info.json").write_text(json.dumps(info))
+    r = run("teleop.dataset.preview", broken, "--out", tmp_path / "b.png")
+    assert r.returncode == 2 and "no 'features' in it" in r.stderr and r.stderr.count("\n") == 1
+    r = run("teleop.dataset.preview", dataset, "--out", "/proc/frames.png")
+    assert r.returncode == 2 and "cannot write the picture to /proc/frames.png" in r.stderr
+    assert not (tmp_path / "b.png").exists()

@@ -304,3 +304,17 @@ def test_a_taken_port_is_a_one_line_error(app, tmp_path):
     web.proc.send_signal(signal.SIGTERM)  # the first server still ends with its outputs
     code, out, log = web.finish()
     assert code == 143 and "Session ended: sigterm" in out and len(log.arrays["t"]) > 10
+
+
+def test_the_screenshot_checks_its_output_before_starting_anything():
+    r = subprocess.run(
+        [sys.executable, "-m", "teleop.web.screenshot", "--out", "/proc/web_page.png"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2
+    assert r.stderr == (
+        "screenshot: error: cannot write the screenshot to /proc/web_page.png: "
+        "No such file or directory\n"
+    )

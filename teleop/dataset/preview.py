@@ -17,6 +17,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pyarrow.parquet as pq
 
+from ..outputs import OutputError, check_writable
+
 DEFAULT_OUT = "figures/dataset_frames.png"
 
 
@@ -34,6 +36,15 @@ def episode_frames(root: pathlib.Path, key: str, lo: int, hi: int, picks: np.nda
     return [frames[int(i)] for i in picks]
 
 
+def _reason(exc: Exception) -> str:
+    """What went wrong, in words: a missing file by its name, a missing key as such."""
+    if isinstance(exc, FileNotFoundError):
+        return f"no such file {exc.filename or exc}"
+    if isinstance(exc, KeyError):
+        return f"no {exc} in it (not a dataset this exporter wrote?)"
+    return str(exc)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Write the picture; 2 with one line on stderr if the dataset cannot be read."""
     p = argparse.ArgumentParser(prog="python -m teleop.dataset.preview", description=__doc__)
@@ -42,31 +53,45 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--frames", type=int, default=6)
     p.add_argument("--out", default=DEFAULT_OUT)
     args = p.parse_args(argv)
+    if args.frames < 1 or args.episode < 0:
+        p.error("--frames must be >= 1 and --episode >= 0")
     root = pathlib.Path(args.dataset)
+    try:
+        check_writable(args.out, "picture")
+    except OutputError as exc:
+        print(f"preview: error: {exc}", file=sys.stderr)
+        return 2
     try:
         info = json.loads((root / "meta/info.json").read_text())
         episodes = pq.read_table(root / "meta/episodes/chunk-000/file-000.parquet").to_pydict()
         lo = episodes["dataset_from_index"][args.episode]
         hi = episodes["dataset_to_index"][args.episode]
-    except (OSError, ValueError, KeyError, IndexError) as exc:
-        print(f"preview: error: cannot read {root} episode {args.episode}: {exc}", file=sys.stderr)
+        keys = [k for k, f in info["features"].items() if f["dtype"] == "video"]
+        if not keys:
+            raise ValueError("it has no video features")
+        fps = info["fps"]
+        picks = np.linspace(lo, hi - 1, args.frames).round().astype(int)
+        frames = {key: episode_frames(root, key, lo, hi, picks) for key in keys}
+        task = pq.read_table(root / "meta/tasks.parquet").column("task")[0].as_py()
+    except (OSError, ValueError, KeyError, IndexError, TypeError, av.FFmpegError) as exc:
+        print(
+            f"preview: error: cannot read {root} episode {args.episode}: {_reason(exc)}",
+            file=sys.stderr,
+        )
         return 2
-    keys = [k for k, f in info["features"].items() if f["dtype"] == "video"]
-    picks = np.linspace(lo, hi - 1, args.frames).round().astype(int)
     fig, axes = plt.subplots(len(keys), args.frames, figsize=(2.2 * args.frames, 2.4 * len(keys)))
     axes = np.atleast_2d(axes)
     for row, key in enumerate(keys):
-        for col, image in enumerate(episode_frames(root, key, lo, hi, picks)):
+        for col, image in enumerate(frames[key]):
             ax = axes[row, col]
             ax.imshow(image)
             ax.set_xticks([])
             ax.set_yticks([])
             if row == 0:
-                ax.set_title(f"t = {(picks[col] - lo) / info['fps']:.1f} s", fontsize=9)
+                ax.set_title(f"t = {(picks[col] - lo) / fps:.1f} s", fontsize=9)
             if col == 0:
                 ax.set_ylabel(key.removeprefix("observation.images."), fontsize=10)
-    task = pq.read_table(root / "meta/tasks.parquet").column("task")[0].as_py()
-    fig.suptitle(f"{root.name}, episode {args.episode}: {task!r} ({info['fps']} fps)", fontsize=10)
+    fig.suptitle(f"{root.name}, episode {args.episode}: {task!r} ({fps} fps)", fontsize=10)
     fig.tight_layout()
     pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=100)

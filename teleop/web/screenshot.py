@@ -18,6 +18,10 @@ import time
 
 from playwright.sync_api import sync_playwright
 
+from controller.registry import ROBOTS
+
+from ..outputs import OutputError, check_writable
+
 DEFAULT_OUT = "figures/web_page.png"
 
 
@@ -25,8 +29,13 @@ def main(argv: list[str] | None = None) -> int:
     """Take the screenshot; return non-zero (one line on stderr) if it cannot."""
     p = argparse.ArgumentParser(prog="python -m teleop.web.screenshot", description=__doc__)
     p.add_argument("--out", default=DEFAULT_OUT, help=f"PNG path (default {DEFAULT_OUT})")
-    p.add_argument("--robot", default="panda")
+    p.add_argument("--robot", choices=sorted(ROBOTS), default="panda")
     args = p.parse_args(argv)
+    try:
+        check_writable(args.out, "screenshot")
+    except OutputError as exc:
+        print(f"screenshot: error: {exc}", file=sys.stderr)
+        return 2
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         print("screenshot: error: no chromium (apt-get install chromium)", file=sys.stderr)
