@@ -61,6 +61,14 @@ def positive_int(text: str) -> int:
     return value
 
 
+def frame_side(text: str) -> int:
+    """An image side [px]: even (H.264's 4:2:0 needs it) and at least 16."""
+    value = positive_int(text)
+    if value < 16 or value % 2:
+        raise argparse.ArgumentTypeError(f"must be an even number of pixels >= 16, got {text!r}")
+    return value
+
+
 def bind_address(text: str) -> str:
     """An IP address to listen on (see :func:`teleop.web.access.parse_bind`)."""
     try:

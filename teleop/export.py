@@ -26,7 +26,7 @@ from tqdm import tqdm
 from controller import TeleopIKError
 from controller.exceptions import SessionLogError
 
-from .cli_args import positive_int
+from .cli_args import frame_side, positive_int
 from .dataset.errors import ExportError
 from .dataset.features import dataset_features
 from .dataset.frames import (
@@ -55,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--cameras", default=None, help="comma-separated cameras (default: the scene's all)"
     )
-    p.add_argument("--size", type=positive_int, default=256, help="image side [px] (256)")
+    p.add_argument("--size", type=frame_side, default=256, help="image side [px], even (256)")
     p.add_argument(
         "--include-failures",
         action="store_true",
@@ -70,6 +70,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def load_sessions(paths: list[str]) -> list:
     """Load and check every session; they must share the robot and the scene."""
+    seen: dict[pathlib.Path, str] = {}
+    for path in paths:
+        resolved = pathlib.Path(path).resolve()
+        if resolved in seen:
+            raise ExportError(f"{path} is given twice (as {seen[resolved]}): its episodes once")
+        seen[resolved] = path
     logs = []
     for path in paths:
         log = load_log(path)
@@ -101,6 +107,12 @@ def export(args: argparse.Namespace) -> pathlib.Path:
     unknown = [c for c in cameras if c not in scene.cameras]
     if unknown or not cameras:
         raise ExportError(f"unknown camera {unknown}; {scene_name} has {', '.join(scene.cameras)}")
+    slowest = min(float(log.meta["rate"]) for log in logs)
+    if args.fps > slowest:
+        raise ExportError(
+            f"--fps {args.fps} is above the sessions' control rate ({slowest:g} Hz): frames "
+            f"would repeat ticks; give at most {int(slowest)}"
+        )
     episodes: list[EpisodeSlice] = []
     for log, path in zip(logs, args.sessions, strict=True):
         episodes += select_episodes(log, path, args.include_failures)
@@ -120,6 +132,12 @@ def export(args: argparse.Namespace) -> pathlib.Path:
                 file=sys.stderr,
             )
     robot = scene_robot(robot_name, scene_name)
+    largest = min(robot.model.vis.global_.offwidth, robot.model.vis.global_.offheight)
+    if args.size > largest:
+        raise ExportError(
+            f"--size {args.size}: the {scene_name} model renders at most {largest} px "
+            "(its offscreen framebuffer)"
+        )
     state_width = mujoco.mj_stateSize(robot.model, STATE_SPEC)
     for e in episodes:
         if e.log.arrays["state"].shape[1] != state_width:

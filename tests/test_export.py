@@ -293,6 +293,24 @@ def test_bad_sessions_are_one_line_errors_and_leave_nothing(tmp_path, sessions):
         assert dataset_left(tmp_path) == []
 
 
+@pytest.mark.parametrize(
+    "flags, says",
+    [
+        (["--fps", "61"], "above the sessions' control rate (60 Hz)"),
+        (["--size", "482"], "renders at most 480 px"),
+        (["--size", "255"], "must be an even number of pixels >= 16"),
+        (["--size", "8"], "must be an even number of pixels >= 16"),
+        (["SAME"], "is given twice"),
+    ],
+)
+def test_bad_export_values_are_one_line_errors_and_leave_nothing(tmp_path, sessions, flags, says):
+    flags = [str(sessions[0]) if f == "SAME" else f for f in flags]
+    r = run("teleop.export", sessions[0], *flags, "--out", tmp_path / "out")
+    assert r.returncode == 2 and says in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and "rendering" not in r.stderr
+    assert dataset_left(tmp_path) == []
+
+
 def test_an_existing_output_folder_is_refused_untouched(tmp_path, sessions):
     out = tmp_path / "out"
     out.mkdir()
