@@ -103,6 +103,11 @@ class Controller(abc.ABC):
     ):
         if not (np.isfinite(command_timeout) and command_timeout > 0):
             raise InvalidParameterError(f"command_timeout must be > 0 s, got {command_timeout}")
+        if singularity is not None and not isinstance(singularity, SingularityParams):
+            raise InvalidParameterError(
+                f"singularity takes SingularityParams, 'robot' (the registry entry's) or None "
+                f"(off); got {singularity!r}"
+            )
         self.robot = robot
         self.configuration = CachedConfiguration(robot.model)
         self.target = TwistTarget(leash)
@@ -150,12 +155,7 @@ class Controller(abc.ABC):
         """Set the configuration (nq,), the target (default: the TCP at ``q``) and the
         arm velocity the next step starts from (default: at rest) [rad/s].
         """
-        q = np.asarray(q, dtype=float)
-        if q.shape != (self.robot.model.nq,) or not np.all(np.isfinite(q)):
-            raise InvalidParameterError(
-                f"reset needs a finite configuration of shape ({self.robot.model.nq},), "
-                f"got shape {q.shape}"
-            )
+        q = self._configuration_arg(q, "reset")
         self.configuration.update(q)
         self.target.reset(self.T_world_tcp if target is None else target)
         self._qdot_prev = (
@@ -167,6 +167,19 @@ class Controller(abc.ABC):
         self._last_dt: float | None = None
         self._sing_scale = 1.0
         self._on_reset()
+
+    def _configuration_arg(self, q, what: str) -> np.ndarray:
+        """``q`` as a finite configuration (nq,), or InvalidParameterError naming ``what``."""
+        nq = self.robot.model.nq
+        try:
+            q = np.asarray(q, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidParameterError(f"{what} needs {nq} numbers (a configuration)") from None
+        if q.shape != (nq,) or not np.all(np.isfinite(q)):
+            raise InvalidParameterError(
+                f"{what} needs a finite configuration of shape ({nq},), got shape {q.shape}"
+            )
+        return q
 
     def _on_reset(self) -> None:
         """Hook for subclasses to clear per-run state (warm starts, previous velocity)."""
@@ -259,7 +272,10 @@ class Controller(abc.ABC):
             else:
                 twist = self._last_twist
         else:
-            twist = np.asarray(twist_world, dtype=float)
+            try:
+                twist = np.asarray(twist_world, dtype=float)
+            except (TypeError, ValueError):
+                raise InvalidCommandError("twist must be 6 numbers [v; w]") from None
             if twist.shape != (6,):
                 raise InvalidCommandError(f"twist must have shape (6,), got {twist.shape}")
             if not all(map(math.isfinite, twist.tolist())):
@@ -411,6 +427,7 @@ class Controller(abc.ABC):
         limits bends each step to keep clear (it may then stop short of the goal).
         """
         t0 = time.perf_counter()
+        q_goal = self._configuration_arg(q_goal, "move_toward")
         robot = self.robot
         metrics = jacobian_metrics(self._step_jacobian()[0])
         dt = min(float(dt), self.max_dt) if np.isfinite(dt) and dt > 0 else 1.0 / 60.0

@@ -50,13 +50,16 @@ class DLSController(Controller):
         self,
         robot: Robot,
         leash: Leash | None = None,
-        singularity: SingularityParams | None = None,
+        singularity: SingularityParams | str | None = None,
         command_timeout: float = 0.1,
         **params: float | bool,
     ):
         """Build the baseline; ``params`` are :class:`DLSParams` fields. Singularity
-        slowdown is off by default (pass ``SingularityParams()`` to turn it on).
+        slowdown is off by default (pass ``SingularityParams()``, or "robot" for the
+        registry entry's thresholds, to turn it on).
         """
+        if singularity == "robot":
+            singularity = robot.spec.singularity
         self.params = DLSParams(**params)  # type: ignore[arg-type]
         self._lambda2_eye = self.params.damping**2 * np.eye(6)
         self._e = np.empty(6)

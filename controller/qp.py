@@ -209,8 +209,9 @@ class QPController(Controller):
         """Pull the null space toward ``q`` (nq,) instead of home (a real arm keeps the
         posture it was started in).
         """
+        q = self._configuration_arg(q, "set_posture_target")
         if self.posture_task is not None:
-            self.posture_task.set_target(np.asarray(q, float))
+            self.posture_task.set_target(q)
 
     @property
     def solver(self) -> str:

@@ -1,7 +1,13 @@
 import numpy as np
 import pytest
 
-from controller import DLSController, InvalidCommandError, QPController, Status
+from controller import (
+    DLSController,
+    InvalidCommandError,
+    InvalidParameterError,
+    QPController,
+    Status,
+)
 
 DT = 1 / 60
 
@@ -59,3 +65,29 @@ def test_step_before_reset_steps_from_home(panda):
     ctrl = QPController(panda)
     r = ctrl.step(np.zeros(6), DT)
     np.testing.assert_allclose(r.q, panda.q_home, atol=1e-9)
+
+
+def test_a_twist_that_is_not_numbers_raises_the_command_error(ctrl):
+    with pytest.raises(InvalidCommandError, match="6 numbers"):
+        ctrl.step("forward", DT)
+    with pytest.raises(InvalidCommandError, match="6 numbers"):
+        ctrl.step({"vx": 0.1}, DT)
+
+
+@pytest.mark.parametrize("call", ["reset", "move_toward", "set_posture_target"])
+@pytest.mark.parametrize("q", [np.zeros(3), "home", np.full(9, np.nan)])
+def test_a_bad_configuration_is_a_parameter_error_naming_the_call(panda, call, q):
+    ctrl = QPController(panda)
+    q0 = ctrl.q
+    args = (q, DT) if call == "move_toward" else (q,)
+    with pytest.raises(InvalidParameterError, match=f"{call} needs"):
+        getattr(ctrl, call)(*args)
+    np.testing.assert_array_equal(ctrl.q, q0)  # nothing moved
+
+
+@pytest.mark.parametrize("make", [QPController, DLSController])
+def test_singularity_takes_params_robot_or_none(panda, make):
+    with pytest.raises(InvalidParameterError, match="singularity takes"):
+        make(panda, singularity="on")
+    assert make(panda, singularity="robot").singularity == panda.spec.singularity
+    assert make(panda, singularity=None).singularity is None
