@@ -12,6 +12,7 @@ from tasks.twist_target import Leash
 
 from .base import Controller, SolveOutput
 from .exceptions import InvalidParameterError
+from .params import build_params
 from .robot import Robot
 from .singularity import SingularityParams
 
@@ -60,7 +61,7 @@ class DLSController(Controller):
         """
         if singularity == "robot":
             singularity = robot.spec.singularity
-        self.params = DLSParams(**params)  # type: ignore[arg-type]
+        self.params = build_params(DLSParams, "DLS", **params)
         self._lambda2_eye = self.params.damping**2 * np.eye(6)
         self._e = np.empty(6)
         self._dq = np.zeros(robot.model.nv)

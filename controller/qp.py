@@ -43,6 +43,7 @@ from tasks.twist_target import Leash
 from .arm_qp import ArmQP, ArmQPBuilder
 from .base import Controller, SolveOutput
 from .exceptions import InvalidParameterError
+from .params import build_params
 from .qp_backends import make_backend, solve_soft_rows
 from .robot import Robot
 from .singularity import SingularityParams
@@ -134,7 +135,7 @@ class QPController(Controller):
             params["orientation_cost"] = robot.spec.orientation_cost
         if singularity == "robot":
             singularity = robot.spec.singularity
-        self.params = QPParams(solver=solver, **params)
+        self.params = build_params(QPParams, "QP", solver=solver, **params)
         p = self.params
         self.frame_task = mink.FrameTask(
             robot.tcp_site,
