@@ -356,7 +356,7 @@ class Controller(abc.ABC):
             return 1.0, None
         twist_jac = twist
         if R_world_jac is not None:  # express the command in the Jacobian's frame
-            twist_jac = np.concatenate([R_world_jac.T @ twist[:3], R_world_jac.T @ twist[3:]])
+            twist_jac = (twist.reshape(2, 3) @ R_world_jac).reshape(6)  # R^T v, R^T w
         return singularity_scale(
             jac, cond, twist_jac, self.singularity, self._cond_after, cond_now=metrics.cond
         )

@@ -204,6 +204,7 @@ class QPController(Controller):
         (solved with no further approach instead)."""
         self.collision_bends = 0
         """Brakes and moves home bent to keep clear of a collision."""
+        self._two_a_max = 2.0 * robot.a_max
         super().__init__(robot, leash, singularity, command_timeout)
 
     def set_posture_target(self, q: np.ndarray) -> None:
@@ -241,7 +242,7 @@ class QPController(Controller):
         v = self._qdot_prev
         if self.acceleration_limit is None:
             return v * dt
-        return v * np.abs(v) / (2.0 * self.robot.a_max) + v * dt
+        return v * np.abs(v) / self._two_a_max + v * dt
 
     def _collision_distance(self) -> tuple[float, float]:
         distance, minimum = float("inf"), 0.0
