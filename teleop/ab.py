@@ -153,6 +153,14 @@ def run_one(robot: Robot, controller, scenario: Scenario, rate: float, sim: str)
     return trace
 
 
+class PartialRun(KeyboardInterrupt):
+    """Interrupted: the summary of the scenarios that finished was written."""
+
+    def __init__(self, finished: int, planned: int):
+        super().__init__(f"{finished} of {planned} scenarios")
+        self.finished, self.planned = finished, planned
+
+
 def run_ab(
     robot: Robot, scenarios: list[Scenario], args: argparse.Namespace, out: pathlib.Path
 ) -> list[RunSummary]:
@@ -161,6 +169,21 @@ def run_ab(
     labels = labels_for(args)
     rows: list[RunSummary] = []
     total = len(scenarios) * 2
+    try:
+        _run_scenarios(robot, scenarios, args, out, labels, rows, total)
+    except KeyboardInterrupt:
+        if not rows:
+            raise
+        finished = len(rows) // 2
+        note = f" Interrupted after {finished} of {len(scenarios)} scenarios."
+        _write_summary(robot, args, out, labels, rows, note)
+        raise PartialRun(finished, len(scenarios)) from None
+    _write_summary(robot, args, out, labels, rows)
+    return rows
+
+
+def _run_scenarios(robot, scenarios, args, out, labels, rows, total) -> None:
+    """Both controllers on each scenario in turn, its figure written as it finishes."""
     with tqdm(total=total, desc="A/B", unit="run", disable=args.no_progress) as bar:
         for scenario in scenarios:
             runs = {}
@@ -177,13 +200,15 @@ def run_ab(
             plot_scenario(
                 scenario.name, scenario.description, runs, labels, out / f"ab_{scenario.name}.png"
             )
+
+
+def _write_summary(robot, args, out, labels, rows, note: str = "") -> None:
     header = (
         f"A/B on {robot.name}, {args.sim} simulation at {args.rate:g} Hz. "
-        f"{labels['qp']} vs {labels['dls']}; the same twist stream for both."
+        f"{labels['qp']} vs {labels['dls']}; the same twist stream for both.{note}"
     )
     write_tables(rows, out, header)
     plot_overview(rows, labels, out / "ab_overview.png")
-    return rows
 
 
 def select_scenarios(spec: str, rate: float, robot: Robot | None = None) -> list[Scenario]:
@@ -219,8 +244,15 @@ def main(argv: list[str] | None = None) -> int:
     except TeleopIKError as exc:
         print(f"teleop.ab: error: {exc}", file=sys.stderr)
         return 1
+    except PartialRun as partial:
+        print(
+            f"teleop.ab: interrupted; the {partial.finished} of {partial.planned} scenarios "
+            f"that finished are in {args.out}/ab_summary.md, .csv and ab_overview.png",
+            file=sys.stderr,
+        )
+        return 130
     except KeyboardInterrupt:
-        print("teleop.ab: interrupted", file=sys.stderr)
+        print("teleop.ab: interrupted before a scenario finished; nothing written", file=sys.stderr)
         return 130
     print((out / "ab_summary.md").read_text())
     print(

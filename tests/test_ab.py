@@ -3,6 +3,7 @@ import csv
 import numpy as np
 import pytest
 
+from teleop import ab
 from teleop.ab import build_parser, make_pair, run_ab, run_one, select_scenarios
 from teleop.ab import main as ab_main
 from teleop.ab_metrics import summarize
@@ -112,3 +113,35 @@ def test_an_unwritable_output_folder_is_a_one_line_error_before_any_run(tmp_path
     assert ab_main(["--scenario", "circle", "--out", str(not_a_folder)]) == 1
     assert "is a file: give a folder" in capsys.readouterr().err
     assert not_a_folder.read_text() == "keep me"
+
+
+def test_an_interrupt_keeps_the_scenarios_that_finished(tmp_path, capsys, monkeypatch):
+    calls = {"n": 0}
+    real = ab.run_one
+
+    def interrupted_in_the_second_scenario(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(ab, "run_one", interrupted_in_the_second_scenario)
+    code = ab_main(["--scenario", "circle,stretch", "--out", str(tmp_path), "--no-progress"])
+    assert code == 130
+    assert "the 1 of 2 scenarios that finished are in" in capsys.readouterr().err
+    summary = (tmp_path / "ab_summary.md").read_text()
+    assert "Interrupted after 1 of 2 scenarios." in summary
+    assert "| circle | qp |" in summary and "stretch" not in summary.split("\n", 1)[1]
+    assert (tmp_path / "ab_circle.png").exists() and (tmp_path / "ab_overview.png").exists()
+    with open(tmp_path / "ab_summary.csv") as f:
+        assert [row["scenario"] for row in csv.DictReader(f)] == ["circle", "circle"]
+
+
+def test_an_interrupt_before_any_scenario_writes_nothing(tmp_path, capsys, monkeypatch):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ab, "run_one", interrupted)
+    assert ab_main(["--scenario", "circle", "--out", str(tmp_path), "--no-progress"]) == 130
+    assert "nothing written" in capsys.readouterr().err
+    assert not (tmp_path / "ab_summary.md").exists()
