@@ -111,6 +111,9 @@ class SoakCounts:
     exceptions: int = 0
     hung_step: int | None = None
     """The step (0-based) that did not end within STEP_DEADLINE, or None."""
+    interrupted_step: int | None = None
+    """The step (0-based) a Ctrl-C stopped the soak in (the counts are of the steps before
+    it), or None."""
     slowest_step_ms: float = 0.0
     """The longest step [ms] (wall time, this machine)."""
     qp_failures_handled: int = 0
@@ -236,37 +239,41 @@ def soak(
     freeze_setup()  # as the app does before its loop
     t0 = time.perf_counter()
     with _step_deadlines() as deadlines:
-        for k in range(n_steps):
-            twist, home = next(stream)
-            homing = (homing or home) and (twist is None or not np.any(twist))
-            if deadlines:
-                signal.setitimer(signal.ITIMER_REAL, STEP_DEADLINE)
-            start = time.perf_counter()
-            try:
-                r = ctrl.move_toward(robot.q_home, dt) if homing else ctrl.step(twist, dt)
-            except StepHung:
-                counts.hung_step = k  # the controller's state is half-updated: stop here
-                break
-            except Exception:
-                counts.exceptions += 1
-                continue
-            finally:
+        k = 0
+        try:
+            for k in range(n_steps):
+                twist, home = next(stream)
+                homing = (homing or home) and (twist is None or not np.any(twist))
                 if deadlines:
-                    signal.setitimer(signal.ITIMER_REAL, 0.0)
-            counts.slowest_step_ms = max(
-                counts.slowest_step_ms, 1000.0 * (time.perf_counter() - start)
-            )
-            homing = homing and r.status is Status.HOMING
-            if not _count_step(counts, r, robot, qdot_prev, dt, clearance):
-                continue
-            qdot_prev = r.qdot[robot.dof_idx]
-            if k + 1 == minute:
-                counts.rss_minute1_mib = _rss_mib()
-            if progress and (k + 1) % (10 * minute) == 0:
-                print(
-                    f"  {solver}: {(k + 1) / minute:.0f} of {minutes:g} simulated minutes",
-                    file=sys.stderr,
+                    signal.setitimer(signal.ITIMER_REAL, STEP_DEADLINE)
+                start = time.perf_counter()
+                try:
+                    r = ctrl.move_toward(robot.q_home, dt) if homing else ctrl.step(twist, dt)
+                except StepHung:
+                    counts.hung_step = k  # the controller's state is half-updated: stop here
+                    break
+                except Exception:
+                    counts.exceptions += 1
+                    continue
+                finally:
+                    if deadlines:
+                        signal.setitimer(signal.ITIMER_REAL, 0.0)
+                counts.slowest_step_ms = max(
+                    counts.slowest_step_ms, 1000.0 * (time.perf_counter() - start)
                 )
+                homing = homing and r.status is Status.HOMING
+                if not _count_step(counts, r, robot, qdot_prev, dt, clearance):
+                    continue
+                qdot_prev = r.qdot[robot.dof_idx]
+                if k + 1 == minute:
+                    counts.rss_minute1_mib = _rss_mib()
+                if progress and (k + 1) % (10 * minute) == 0:
+                    print(
+                        f"  {solver}: {(k + 1) / minute:.0f} of {minutes:g} simulated minutes",
+                        file=sys.stderr,
+                    )
+        except KeyboardInterrupt:  # the counts so far are the result
+            counts.interrupted_step = k
     release_setup()
     counts.rss_end_mib = _rss_mib()
     counts.fallback_solves = ctrl.fallback_solves
@@ -326,14 +333,19 @@ def main(argv: list[str] | None = None) -> int:
                 f"  step {c.hung_step} did not end within {STEP_DEADLINE:g} s: the soak stopped "
                 f"there (reproduce: --robot {robot.name} --seed {args.seed} --solvers {solver})"
             )
+        if c.interrupted_step is not None:
+            print(f"  interrupted at step {c.interrupted_step}: the counts are of the steps before")
         for key, value in asdict(c).items():
-            if key not in ("solver", "steps", "wall_s", "hung_step"):
+            if key not in ("solver", "steps", "wall_s", "hung_step", "interrupted_step"):
                 print(
                     f"  {key:<32} {value:.6g}"
                     if isinstance(value, float)
                     else f"  {key:<32} {value}"
                 )
         print(f"  {'rss_growth_minute1_to_end_mib':<32} {growth:.2f}")
+        if c.interrupted_step is not None:
+            print("\nINTERRUPTED (no verdict on a partial soak)")
+            return 130
     print("\nPASS" if ok else "\nFAIL")
     return 0 if ok else 1
 

@@ -68,3 +68,22 @@ def test_bad_values_are_one_line_errors_before_any_step(flags, says, capsys):
         soak_module.main(["--minutes", "0.01", *flags])
     assert exit_.value.code == 2
     assert says in capsys.readouterr().err.strip().splitlines()[-1]
+
+
+def test_ctrl_c_prints_the_counts_so_far_and_no_verdict(panda, monkeypatch, capsys):
+    calls = {"n": 0}
+    real = QPController.step
+
+    def interrupted_at_500(self, *args):
+        calls["n"] += 1
+        if calls["n"] == 500:
+            raise KeyboardInterrupt
+        return real(self, *args)
+
+    monkeypatch.setattr(QPController, "step", interrupted_at_500)
+    assert soak_module.main(["--minutes", "1", "--solvers", "daqp,osqp"]) == 130
+    out = capsys.readouterr().out
+    assert "interrupted at step" in out and "INTERRUPTED" in out and "PASS" not in out
+    assert "Soak panda daqp" in out and "Soak panda osqp" not in out  # stops there
+    steps = int(out.split("Soak panda daqp: ")[1].split(" steps")[0])
+    assert 400 < steps < 500  # the steps before the interrupt (some are homing moves)
