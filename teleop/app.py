@@ -195,6 +195,12 @@ def resolve_script(
             raise TeleopIKError(
                 f"{path} was recorded at {log.meta['rate']} Hz: pass --rate {log.meta['rate']}"
             )
+        recorded, current = log.meta.get("scene"), None if scene is None else scene.name
+        if recorded != current:  # the same commands in another world: say so
+            was = f"in --scene {recorded}" if recorded else "without a scene"
+            now = f"in --scene {current}" if current else "without it"
+            print(f"teleop: note: {path} was recorded {was}; replaying its commands {now}",
+                  file=sys.stderr)  # fmt: skip
         raw_names = tuple(log.meta.get("raw_names", ()))
         return ScriptSource(
             from_log(log), device=log.meta.get("device", "script"), raw_names=raw_names

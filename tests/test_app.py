@@ -270,3 +270,17 @@ def test_a_dynamics_factor_above_one_is_refused_not_capped():
     r = run_cli("--script", "day3", "--dynamics-factor", "1.5")
     assert r.returncode == 2
     assert r.stderr.strip().splitlines()[-1].endswith("must be a fraction in (0, 1], got '1.5'")
+
+
+def test_replaying_a_scene_log_without_the_scene_says_so(tmp_path):
+    log = tmp_path / "pick"
+    r = run_cli("--scene", "pick_cube", "--sim", "physics", "--script", "pick", "--episodes", "1",
+                "--log", log, "--plot", tmp_path / "p.png")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    r = run_cli("--script", f"{log}.npz", "--duration", "0.5", "--log", tmp_path / "replay",
+                "--plot", tmp_path / "r.png")  # fmt: skip
+    assert r.returncode == 0
+    assert "was recorded in --scene pick_cube; replaying its commands without it" in r.stderr
+    r = run_cli("--script", f"{tmp_path / 'replay'}.npz", "--duration", "0.2",
+                "--log", tmp_path / "again", "--plot", tmp_path / "a.png")  # fmt: skip
+    assert r.returncode == 0 and "note" not in r.stderr  # recorded and replayed without one
