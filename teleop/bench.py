@@ -192,8 +192,10 @@ def print_table(title: str, results: dict[str, np.ndarray], base: str) -> None:
     )
 
 
-def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None:
-    """The lean-step targets, each a ratio measured in this run: met or not."""
+def target_rows(
+    results: dict[str, np.ndarray], ab_full_safety: float
+) -> list[tuple[str, float, float]]:
+    """The lean-step targets as (label, ratio measured in this run, bound): met if <=."""
     med = {k: stats(v)[0] for k, v in results.items()}
     p99 = {k: stats(v)[1] for k, v in results.items()}
     rows = [("DLSController.step <= 2.0 x bare DLS", med["DLS (closed form)"] / med[BARE], 2.0)]
@@ -211,8 +213,15 @@ def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None
     rows.append(
         ("A/B runner >= 300 simulated s per wall s (full safety)", 300.0 / ab_full_safety, 1.0)
     )
+    return rows
+
+
+def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None:
+    """The lean-step targets, each a ratio measured in this run: met or not."""
+    med = {k: stats(v)[0] for k, v in results.items()}
+    p99 = {k: stats(v)[1] for k, v in results.items()}
     print("\nTargets (ratio measured in this run; met if <= the bound):")
-    for label, ratio, bound in rows:
+    for label, ratio, bound in target_rows(results, ab_full_safety):
         print(f"  {'met ' if ratio <= bound else 'MISS'}  {label:<62}{ratio:>7.2f} (<= {bound:g})")
     if NOISE in med:
         print(
@@ -241,6 +250,29 @@ def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None
         f"  A/B floor: 300 simulated s per wall s at {RATE:g} Hz leaves {budget:.1f} us per step "
         f"with the plant; the core QP alone took {med['QP daqp']:.0f} us here{drake}."
     )
+
+
+def print_target_spread(runs: list[dict[str, np.ndarray]], ab_full_safety: float) -> None:
+    """How often each target was met over repeated runs, with the range of its ratio."""
+    rows = [target_rows(results, ab_full_safety) for results in runs]
+    print(
+        f"\nTargets over {len(runs)} runs (each its own interleaved rounds; the A/B runner "
+        "measured once):"
+    )
+    for i, (label, _, bound) in enumerate(rows[0]):
+        ratios = [run[i][1] for run in rows]
+        met = sum(ratio <= bound for ratio in ratios)
+        spread = f"{min(ratios):.2f}-{max(ratios):.2f}"
+        print(f"  met in {met:>2} of {len(runs):<2} {label:<62}{spread:>11} (<= {bound:g})")
+    if all(DRAKE in results for results in runs):
+        spans = []
+        for label in ("QP daqp", "QP daqp, full safety", "QP osqp, full safety"):
+            work = [
+                np.median(fastest_round(r[label])) / np.median(fastest_round(r[DRAKE]))
+                for r in runs
+            ]
+            spans.append(f"{label.removeprefix('QP ')} {min(work):.2f}-{max(work):.2f}")
+        print(f"  Medians of the work alone, x Drake's, over the runs: {', '.join(spans)}.")
 
 
 # -- scaling: one Panda vs two Pandas side by side (MjSpec) -----------------------------
@@ -414,7 +446,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="skip the reference and scaling runs")
     p.add_argument("--profile", action="store_true", help="also profile the QP step")
     p.add_argument("--robot", choices=sorted(ROBOTS), default="panda", help="the arm measured")
+    p.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        metavar="N",
+        help="run the step timings N times and say how often each target was met (not --quick)",
+    )
     args = p.parse_args(argv)
+    if args.repeat < 1 or (args.quick and args.repeat > 1):
+        p.error("--repeat takes a count >= 1, and needs the reference runs (drop --quick)")
     warnings.filterwarnings("ignore")
     if threadpool_info is not None:
         blas = ", ".join(
@@ -453,6 +494,12 @@ def main(argv: list[str] | None = None) -> int:
         print_targets(panda, thr["QP daqp, full safety"])
         full = float(np.median(panda["QP daqp, full safety"]))
         print_floor(collision_floor(robot, twists, DT), full, len(twists))
+    if args.repeat > 1:
+        runs = [panda]
+        for k in range(2, args.repeat + 1):
+            print(f"  (run {k} of {args.repeat})", file=sys.stderr, flush=True)
+            runs.append(bench_controllers(robot, twists, include_reference=True))
+        print_target_spread(runs, thr["QP daqp, full safety"])
     if not args.quick and robot.name == "panda":
         iiwa = bench_controllers(load_robot("iiwa14"), twists, include_reference=False)
         print_table("iiwa 14 (7 joints, no fingers)", iiwa, "DLS (closed form)")

@@ -1,0 +1,39 @@
+"""The benchmark's target report over repeated runs (the timings: ``python -m teleop.bench``)."""
+
+import numpy as np
+import pytest
+
+from teleop import bench
+
+
+def fake_run(full_safety_us: float) -> dict[str, np.ndarray]:
+    """Step times (3 rounds x 100 steps) [us], constant per variant."""
+    medians = {
+        "DLS (closed form)": 30.0,
+        bench.BARE: 20.0,
+        bench.DRAKE: 70.0,
+        bench.MINK: 90.0,
+        "QP daqp": 65.0,
+        "QP daqp, full safety": full_safety_us,
+        "QP osqp, full safety": 120.0,
+    }
+    return {label: np.full((3, 100), us) for label, us in medians.items()}
+
+
+def test_the_spread_counts_the_runs_that_met_each_target(capsys):
+    bench.print_target_spread([fake_run(100.0), fake_run(120.0)], ab_full_safety=100.0)
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if "QP full safety daqp <= 1.6 x Drake" in x)
+    assert line.split()[:5] == ["met", "in", "1", "of", "2"]
+    assert "1.43-1.71" in line  # 100/70 and 120/70
+    line = next(x for x in out.splitlines() if "QP core daqp <= 1.0 x Drake" in x)
+    assert line.split()[:5] == ["met", "in", "2", "of", "2"] and "0.93-0.93" in line
+    assert "daqp, full safety 1.43-1.71" in out  # the work medians, x Drake's
+
+
+@pytest.mark.parametrize("flags", [["--repeat", "0"], ["--quick", "--repeat", "2"]])
+def test_bad_repeat_is_a_one_line_error(flags, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        bench.main(flags)
+    assert exit_.value.code == 2
+    assert "--repeat takes a count >= 1" in capsys.readouterr().err.splitlines()[-1]
