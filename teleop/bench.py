@@ -216,6 +216,15 @@ def target_rows(
     return rows
 
 
+def work_vs_drake(results: dict[str, np.ndarray]) -> dict[str, float]:
+    """Median of each step's fastest round, x Drake's, for the QP variants the targets name."""
+    drake = np.median(fastest_round(results[DRAKE]))
+    return {
+        label.removeprefix("QP "): float(np.median(fastest_round(results[label])) / drake)
+        for label in ("QP daqp", "QP daqp, full safety", "QP osqp, full safety")
+    }
+
+
 def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None:
     """The lean-step targets, each a ratio measured in this run: met or not."""
     med = {k: stats(v)[0] for k, v in results.items()}
@@ -234,10 +243,7 @@ def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None
     print(f"  Tail of the work alone (p99/median of each step's fastest round): {tails}.")
     if DRAKE in med:
         drake_work = float(np.median(fastest_round(results[DRAKE])))
-        work = ", ".join(
-            f"{k.removeprefix('QP ')} {np.median(fastest_round(results[k])) / drake_work:.2f}"
-            for k in ("QP daqp", "QP daqp, full safety", "QP osqp, full safety")
-        )
+        work = ", ".join(f"{k} {r:.2f}" for k, r in work_vs_drake(results).items())
         print(
             f"  Medians of the work alone, x Drake's ({drake_work:.0f} us): {work}. A full-safety "
             "step's cost is bimodal (steps that evaluate a collision limit or look ahead at a "
@@ -265,14 +271,11 @@ def print_target_spread(runs: list[dict[str, np.ndarray]], ab_full_safety: float
         spread = f"{min(ratios):.2f}-{max(ratios):.2f}"
         print(f"  met in {met:>2} of {len(runs):<2} {label:<62}{spread:>11} (<= {bound:g})")
     if all(DRAKE in results for results in runs):
-        spans = []
-        for label in ("QP daqp", "QP daqp, full safety", "QP osqp, full safety"):
-            work = [
-                np.median(fastest_round(r[label])) / np.median(fastest_round(r[DRAKE]))
-                for r in runs
-            ]
-            spans.append(f"{label.removeprefix('QP ')} {min(work):.2f}-{max(work):.2f}")
-        print(f"  Medians of the work alone, x Drake's, over the runs: {', '.join(spans)}.")
+        work = [work_vs_drake(results) for results in runs]
+        spans = ", ".join(
+            f"{k} {min(w[k] for w in work):.2f}-{max(w[k] for w in work):.2f}" for k in work[0]
+        )
+        print(f"  Medians of the work alone, x Drake's, over the runs: {spans}.")
 
 
 # -- scaling: one Panda vs two Pandas side by side (MjSpec) -----------------------------

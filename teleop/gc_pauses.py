@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import gc
 
 
@@ -24,3 +25,13 @@ def release_setup() -> None:
     runs several sessions, like the tests, frees each one's cycles).
     """
     gc.unfreeze()
+
+
+@contextlib.contextmanager
+def frozen_setup():
+    """:func:`freeze_setup` on entry, :func:`release_setup` on exit however it ends."""
+    freeze_setup()
+    try:
+        yield
+    finally:
+        release_setup()

@@ -32,7 +32,7 @@ from controller import QPController, Robot, Status, load_robot
 from controller.registry import ROBOTS
 
 from .devices.base import FULL_SPEED
-from .gc_pauses import freeze_setup, release_setup
+from .gc_pauses import frozen_setup
 from .keymap import MOTION_KEYS, twist_from_keys
 
 POS_TOL = 1e-6
@@ -236,9 +236,8 @@ def soak(
     homing = False
     stream = command_stream(seed, rate)
     clearance = Clearance(ctrl)
-    freeze_setup()  # as the app does before its loop
     t0 = time.perf_counter()
-    with _step_deadlines() as deadlines:
+    with frozen_setup(), _step_deadlines() as deadlines:  # no full collection in the loop
         k = 0
         try:
             for k in range(n_steps):
@@ -274,7 +273,6 @@ def soak(
                     )
         except KeyboardInterrupt:  # the counts so far are the result
             counts.interrupted_step = k
-    release_setup()
     counts.rss_end_mib = _rss_mib()
     counts.fallback_solves = ctrl.fallback_solves
     counts.margin_relaxations = ctrl.margin_relaxations

@@ -1,5 +1,7 @@
 """A few simulated minutes of the soak (the hour is ``python -m teleop.soak``)."""
 
+import gc
+
 import pytest
 
 from controller import QPController
@@ -87,3 +89,18 @@ def test_ctrl_c_prints_the_counts_so_far_and_no_verdict(panda, monkeypatch, caps
     assert "Soak panda daqp" in out and "Soak panda osqp" not in out  # stops there
     steps = int(out.split("Soak panda daqp: ")[1].split(" steps")[0])
     assert 400 < steps < 500  # the steps before the interrupt (some are homing moves)
+
+
+def test_the_setup_is_the_collectors_again_however_the_soak_ends(panda, monkeypatch):
+    def broken_count(*args):
+        raise RuntimeError("a bug in the counting")
+
+    monkeypatch.setattr(soak_module, "_count_step", broken_count)
+    with pytest.raises(RuntimeError, match="counting"):
+        soak(panda, "daqp", minutes=0.01)
+    assert gc.get_freeze_count() == 0
+    monkeypatch.undo()
+    frozen = []
+    monkeypatch.setattr(soak_module, "_count_step", lambda *a: frozen.append(gc.get_freeze_count()))
+    soak(panda, "daqp", minutes=0.01)
+    assert frozen and min(frozen) > 0 and gc.get_freeze_count() == 0  # frozen in the loop only
