@@ -69,11 +69,12 @@ class ContactRows:
         if sign is not None:
             norm *= sign  # the row's sign, carried by its normal
         normal /= norm[:, None]
-        n = normal[:, None, :] * _SIDE_SIGN  # (k, 2, 3): row = side 2's term - side 1's
-        r = points - data.subtree_com[self._root[bodies]]  # (k, 2, 3): from the root's com
-        weights = np.empty((k, 2, 6))  # [r x n; n], in cdof's order (angular, linear)
-        weights[:, :, :3] = (r[..., :, None] * n[..., None, :]).reshape(k, 2, 9) @ _CROSS
-        weights[:, :, 3:] = n
-        terms = weights @ data.cdof.T  # (k, 2, nv)
+        # Both sides' points as 2k rows (one 2-D product each, not k stacked ones).
+        n = (normal[:, None, :] * _SIDE_SIGN).reshape(2 * k, 3)  # row = side 2's - side 1's
+        r = fromto.reshape(2 * k, 3) - data.subtree_com[self._root[bodies.ravel()]]
+        weights = np.empty((2 * k, 6))  # [r x n; n], in cdof's order (angular, linear)
+        weights[:, :3] = (r[:, :, None] * n[:, None, :]).reshape(2 * k, 9) @ _CROSS
+        weights[:, 3:] = n
+        terms = (weights @ data.cdof.T).reshape(k, 2, -1)  # (k, 2, nv)
         terms *= self._chain[bodies]  # only the dofs that move each witness point
         return terms[:, 0] + terms[:, 1]
