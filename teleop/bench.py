@@ -460,6 +460,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.repeat < 1 or (args.quick and args.repeat > 1):
         p.error("--repeat takes a count >= 1, and needs the reference runs (drop --quick)")
     warnings.filterwarnings("ignore")
+    try:
+        return run_bench(args)
+    except KeyboardInterrupt:
+        print("teleop.bench: interrupted (the lines above were measured)", file=sys.stderr)
+        return 130
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    """Every benchmark of ``main``'s options; 130 if ``--repeat`` was cut short by Ctrl-C
+    (its spread then over the runs that finished).
+    """
     if threadpool_info is not None:
         blas = ", ".join(
             f"{i['internal_api']} {i['num_threads']} thread(s)" for i in threadpool_info()
@@ -499,9 +510,14 @@ def main(argv: list[str] | None = None) -> int:
         print_floor(collision_floor(robot, twists, DT), full, len(twists))
     if args.repeat > 1:
         runs = [panda]
-        for k in range(2, args.repeat + 1):
-            print(f"  (run {k} of {args.repeat})", file=sys.stderr, flush=True)
-            runs.append(bench_controllers(robot, twists, include_reference=True))
+        try:
+            for k in range(2, args.repeat + 1):
+                print(f"  (run {k} of {args.repeat})", file=sys.stderr, flush=True)
+                runs.append(bench_controllers(robot, twists, include_reference=True))
+        except KeyboardInterrupt:  # the runs that finished still say something
+            print(f"\nInterrupted: the spread of the {len(runs)} runs that finished.")
+            print_target_spread(runs, thr["QP daqp, full safety"])
+            return 130
         print_target_spread(runs, thr["QP daqp, full safety"])
     if not args.quick and robot.name == "panda":
         iiwa = bench_controllers(load_robot("iiwa14"), twists, include_reference=False)

@@ -17,7 +17,7 @@ import sys
 
 import numpy as np
 
-from controller import DLSController, QPController, load_robot
+from controller import DLSController, QPController, Robot, load_robot
 from controller.kinematics import jacobian_metrics
 from controller.registry import ROBOTS
 
@@ -35,7 +35,16 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m teleop.calibrate", description=__doc__)
     parser.add_argument("--robot", choices=sorted(ROBOTS), default="panda")
     args = parser.parse_args(argv)
-    robot = load_robot(args.robot)
+    try:
+        print_calibration(load_robot(args.robot))
+    except KeyboardInterrupt:
+        print("teleop.calibrate: interrupted (the lines above were measured)", file=sys.stderr)
+        return 130
+    return 0
+
+
+def print_calibration(robot: Robot) -> None:
+    """The percentiles of cond, one line per stream, as they are measured."""
     scenarios = build_scenarios(60.0, robot)
     params = robot.spec.singularity
     print(
@@ -68,7 +77,6 @@ def main(argv: list[str] | None = None) -> int:
         f"  random configurations, TCP {0.6 * reach:.2f}-{1.4 * reach:.2f} m out "
         f"({len(conds)}): {_pct(np.array(conds))}"
     )
-    return 0
 
 
 if __name__ == "__main__":

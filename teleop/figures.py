@@ -23,21 +23,104 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
 
 from . import ab, app, export
 from .dataset import preview
 
+INTERRUPTED = (130, 143)
+"""Exit codes of a step stopped by Ctrl-C or SIGTERM: nothing after it runs."""
+
+
+@dataclass(frozen=True)
+class Step:
+    """One command of the regeneration: what it writes, and the call (its exit code)."""
+
+    writes: str
+    run: Callable[[], int]
+
+
+def run_steps(steps: list[Step]) -> int:
+    """Run every step; an interrupted one stops the rest. Exit 0, 1 (a step failed,
+    named on stderr) or the interrupt's code.
+    """
+    failed = []
+    for step in steps:
+        code = step.run()
+        if code in INTERRUPTED:
+            print(
+                f"teleop.figures: interrupted while writing {step.writes}; the steps before it "
+                "were written, the rest not",
+                file=sys.stderr,
+            )
+            return code
+        if code:
+            failed.append(step.writes)
+    if failed:
+        print(
+            f"teleop.figures: error: {len(failed)} of {len(steps)} steps failed (see above): "
+            + "; ".join(failed),
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
 
 def dataset_figure(out: str, tmp: str) -> int:
-    """Record three scripted picks, export them, draw the frames, keep info.json."""
+    """Record three scripted picks, export them, draw the frames, keep info.json; stops
+    at the first command that fails (each needs the one before it).
+    """
     demo = ["--scene", "pick_cube", "--sim", "physics", "--script", "pick", "--episodes", "3"]
     print(f"\n$ python -m teleop {' '.join(demo)}")
     code = app.main([*demo, "--log", f"{tmp}/pick", "--plot", f"{tmp}/pick.png"])
+    if code:
+        return code
     print("\n$ python -m teleop.export ... --out pick_demo")
-    code |= export.main([f"{tmp}/pick.npz", "--out", f"{tmp}/pick_demo"])
-    code |= preview.main([f"{tmp}/pick_demo", "--out", f"{out}/dataset_frames.png"])
+    code = export.main([f"{tmp}/pick.npz", "--out", f"{tmp}/pick_demo"])
+    if code:
+        return code
+    code = preview.main([f"{tmp}/pick_demo", "--out", f"{out}/dataset_frames.png"])
+    if code:
+        return code
     shutil.copy(f"{tmp}/pick_demo/meta/info.json", f"{out}/dataset_info.json")
-    return code
+    return 0
+
+
+def web_screenshot() -> int:
+    """``python -m teleop.web.screenshot`` in its own process (0 with a note if it cannot run)."""
+    if not (shutil.which("chromium") and importlib.util.find_spec("playwright")):
+        print("\nskipped figures/web_page.png: needs chromium and playwright (see README)")
+        return 0
+    print("\n$ python -m teleop.web.screenshot")
+    return subprocess.call([sys.executable, "-m", "teleop.web.screenshot"])
+
+
+def figure_steps(out: str, tmp: str) -> list[Step]:
+    """Every committed figure and table, as the commands that write them."""
+    steps = [Step(f"{out}/ab_*", lambda: ab.main(["--scenario", "all", "--out", out]))]
+    for robot in ("ur5e", "so_arm100"):
+        steps.append(
+            Step(
+                f"{out}/{robot}/ab_*",
+                lambda r=robot: ab.main(["--robot", r, "--scenario", "all", "--out", f"{out}/{r}"]),
+            )
+        )
+    for script, controller, figure in (
+        ("day3", "dls", "day3_dls_condition.png"),
+        ("day3", "qp", "day3_qp_condition.png"),
+        ("switch", "qp", "switch_condition.png"),
+    ):
+        args = ["--script", script, "--controller", controller, "--plot", f"{out}/{figure}"]
+        steps.append(Step(f"{out}/{figure}", lambda a=args: _session(a, tmp)))
+    steps.append(Step(f"{out}/dataset_frames.png", lambda: dataset_figure(out, tmp)))
+    steps.append(Step(f"{out}/web_page.png", web_screenshot))
+    return steps
+
+
+def _session(args: list[str], tmp: str) -> int:
+    print(f"\n$ python -m teleop {' '.join(args)}")
+    return app.main([*args, "--log", f"{tmp}/session"])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,25 +130,12 @@ def main(argv: list[str] | None = None) -> int:
         description="Regenerate every committed figure and table in figures/ (a few minutes).",
     )
     parser.parse_args(argv)  # no options: anything else is a one-line error
-    out = "figures"
-    code = ab.main(["--scenario", "all", "--out", out])
-    for robot in ("ur5e", "so_arm100"):
-        code |= ab.main(["--robot", robot, "--scenario", "all", "--out", f"{out}/{robot}"])
-    with tempfile.TemporaryDirectory() as tmp:
-        for args in (
-            ["--script", "day3", "--controller", "dls", "--plot", f"{out}/day3_dls_condition.png"],
-            ["--script", "day3", "--controller", "qp", "--plot", f"{out}/day3_qp_condition.png"],
-            ["--script", "switch", "--controller", "qp", "--plot", f"{out}/switch_condition.png"],
-        ):
-            print(f"\n$ python -m teleop {' '.join(args)}")
-            code |= app.main([*args, "--log", f"{tmp}/session"])
-        code |= dataset_figure(out, tmp)
-    if shutil.which("chromium") and importlib.util.find_spec("playwright"):
-        print("\n$ python -m teleop.web.screenshot")
-        code |= subprocess.call([sys.executable, "-m", "teleop.web.screenshot"])
-    else:
-        print("\nskipped figures/web_page.png: needs chromium and playwright (see README)")
-    return code
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            return run_steps(figure_steps("figures", tmp))
+    except KeyboardInterrupt:  # between two steps (each step handles its own)
+        print("teleop.figures: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -311,6 +311,9 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    except KeyboardInterrupt:  # the session stopped its arm and franky-sim was shut down
+        print("robot_check: interrupted; no verdict", file=sys.stderr)
+        return 130
     print(f"\nRobot check ({args.controller}) on franky-sim at {args.host}: {result.ticks} ticks, "
           f"exit {result.exit_code}, ended: {result.end_reason}")  # fmt: skip
     print("  franky's 1 kHz command (dq_d), against Franka's limits:")

@@ -37,3 +37,27 @@ def test_bad_repeat_is_a_one_line_error(flags, capsys):
         bench.main(flags)
     assert exit_.value.code == 2
     assert "--repeat takes a count >= 1" in capsys.readouterr().err.splitlines()[-1]
+
+
+def test_ctrl_c_in_a_repeat_prints_the_spread_of_the_runs_that_finished(monkeypatch, capsys):
+    runs = iter([fake_run(100.0), fake_run(120.0), fake_run(110.0)])
+
+    def timed(robot, twists, include_reference):
+        run = next(runs, None)
+        if run is None:  # the fourth run: Ctrl-C
+            raise KeyboardInterrupt
+        return run
+
+    monkeypatch.setattr(bench, "bench_controllers", timed)
+    monkeypatch.setattr(bench, "bench_teleop_tick", lambda robot, twists: np.full(100, 130.0))
+    monkeypatch.setattr(bench, "bench_ab_throughput", lambda robot: {"QP daqp, full safety": 80.0})
+    monkeypatch.setattr(bench, "collision_floor", lambda *args: None)
+    monkeypatch.setattr(bench, "print_floor", lambda *args: None)
+    assert bench.main(["--repeat", "5"]) == 130
+    out = capsys.readouterr().out
+    assert "Interrupted: the spread of the 3 runs that finished." in out
+    line = next(
+        x for x in out.splitlines() if "QP full safety daqp <= 1.6 x Drake" in x and "of" in x
+    )
+    assert line.split()[:5] == ["met", "in", "2", "of", "3"]
+    assert "iiwa 14" not in out  # nothing after the interrupted repeat

@@ -21,3 +21,67 @@ def test_unknown_option_is_a_one_line_error_before_any_figure_is_touched(tmp_pat
     assert r.stderr.strip().splitlines()[-1].endswith("unrecognized arguments: --only ab")
     assert "Traceback" not in r.stderr
     assert not (tmp_path / "figures").exists()
+
+
+def _recording(log, name, code):
+    def run():
+        log.append(name)
+        return code
+
+    return run
+
+
+def test_an_interrupted_step_stops_the_rest_with_its_code(capsys):
+    from teleop.figures import Step, run_steps
+
+    log = []
+    steps = [
+        Step("a", _recording(log, "a", 0)),
+        Step("b", _recording(log, "b", 130)),
+        Step("c", _recording(log, "c", 0)),
+    ]
+    assert run_steps(steps) == 130
+    assert log == ["a", "b"]
+    assert "interrupted while writing b" in capsys.readouterr().err
+
+
+def test_a_failed_step_is_named_and_the_independent_ones_still_run(capsys):
+    from teleop.figures import Step, run_steps
+
+    log = []
+    steps = [
+        Step("a", _recording(log, "a", 2)),
+        Step("b", _recording(log, "b", 0)),
+        Step("c", _recording(log, "c", 1)),
+    ]
+    assert run_steps(steps) == 1
+    assert log == ["a", "b", "c"]
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["teleop.figures: error: 2 of 3 steps failed (see above): a; c"]
+
+
+def test_the_dataset_figure_stops_where_its_recording_fails(tmp_path, monkeypatch):
+    # The export and preview need the recording: they must not run on a missing log (the
+    # copy of info.json was a FileNotFoundError traceback after them).
+    from teleop import figures
+
+    calls = []
+    monkeypatch.setattr(figures.app, "main", lambda argv: calls.append("record") or 1)
+    monkeypatch.setattr(figures.export, "main", lambda argv: calls.append("export") or 0)
+    monkeypatch.setattr(figures.preview, "main", lambda argv: calls.append("preview") or 0)
+    assert figures.dataset_figure(str(tmp_path / "out"), str(tmp_path)) == 1
+    assert calls == ["record"]
+    assert not (tmp_path / "out").exists()
+
+
+def test_every_committed_figure_has_a_step(tmp_path):
+    from teleop.figures import figure_steps
+
+    writes = [step.writes for step in figure_steps("figures", str(tmp_path))]
+    assert writes[:3] == ["figures/ab_*", "figures/ur5e/ab_*", "figures/so_arm100/ab_*"]
+    tracked = subprocess.run(
+        ["git", "ls-files", "figures/*.png"], capture_output=True, text=True, cwd=ROOT, check=True
+    ).stdout.split()  # what is committed (a working copy may hold a session's own figure)
+    committed = {Path(p).name for p in tracked if not Path(p).name.startswith("ab_")}
+    assert "web_page.png" in committed
+    assert committed <= {w.removeprefix("figures/") for w in writes}

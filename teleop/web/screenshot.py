@@ -40,6 +40,15 @@ def main(argv: list[str] | None = None) -> int:
     if chromium is None:
         print("screenshot: error: no chromium (apt-get install chromium)", file=sys.stderr)
         return 2
+    try:
+        return take_screenshot(args, chromium)
+    except KeyboardInterrupt:  # the app (sent the same Ctrl-C) and chromium are gone
+        print("screenshot: interrupted; nothing was written", file=sys.stderr)
+        return 130
+
+
+def take_screenshot(args: argparse.Namespace, chromium: str) -> int:
+    """Start the web app, fly it for a second in ``chromium``, save the page to ``args.out``."""
     with tempfile.TemporaryDirectory() as tmp:
         app = subprocess.Popen(
             [sys.executable, "-m", "teleop", "--web", "--port", "0", "--robot", args.robot,
