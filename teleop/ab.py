@@ -9,7 +9,10 @@ to ``--out`` (default ``figures/``).
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+import os
 import pathlib
+import signal
 import sys
 
 import numpy as np
@@ -19,7 +22,7 @@ from controller import DLSController, QPController, Robot, TeleopIKError, load_r
 
 from .ab_metrics import RunSummary, summarize
 from .ab_report import plot_overview, plot_scenario, write_tables
-from .cli_args import add_controller_options, non_negative
+from .cli_args import add_controller_options, non_negative, positive_int
 from .outputs import check_writable_folder
 from .plants import PhysicsPlant
 from .scenarios import Scenario, build_scenarios, scenario_names
@@ -62,6 +65,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="DLS null-space posture gain k [1/s] (default 0: off)",
     )
     p.add_argument("--dls-clip", action="store_true", help="clip DLS joints to their limits")
+    p.add_argument(
+        "--jobs",
+        type=positive_int,
+        default=None,
+        help="scenarios run side by side in worker processes (default: one per core, at "
+        "most one per scenario and 8; 1: all in this process)",
+    )
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
 
@@ -164,42 +174,102 @@ class PartialRun(KeyboardInterrupt):
 def run_ab(
     robot: Robot, scenarios: list[Scenario], args: argparse.Namespace, out: pathlib.Path
 ) -> list[RunSummary]:
-    """Every scenario through both controllers; figures and tables into ``out``."""
+    """Every scenario through both controllers; figures and tables into ``out``.
+
+    With more than one job the scenarios run in worker processes (each its own robot
+    and controllers, as here): the same numbers, rows in the scenarios' order; Ctrl-C
+    terminates the workers and keeps the scenarios that finished.
+    """
     out.mkdir(parents=True, exist_ok=True)
     labels = labels_for(args)
-    rows: list[RunSummary] = []
-    total = len(scenarios) * 2
+    done: dict[int, list[RunSummary]] = {}
+    jobs = job_count(args.jobs, len(scenarios))
+    progress = {"total": len(scenarios), "desc": "A/B", "unit": "scenario"}
     try:
-        _run_scenarios(robot, scenarios, args, out, labels, rows, total)
+        if jobs == 1:
+            with tqdm(**progress, disable=args.no_progress) as bar:
+                for i, scenario in enumerate(scenarios):
+                    bar.set_postfix_str(scenario.name)
+                    done[i] = run_scenario(robot, scenario, args, out, labels)
+                    bar.update()
+        else:
+            # The workers start before the progress bar's thread does (a fork copies threads'
+            # locks, not the threads).
+            with worker_pool(robot, args, out, labels, jobs) as pool:
+                with tqdm(**progress, disable=args.no_progress) as bar:
+                    order = sorted(range(len(scenarios)), key=lambda i: -len(scenarios[i].ticks))
+                    items = ((i, scenarios[i]) for i in order)  # longest first
+                    for i, rows in pool.imap_unordered(_scenario_in_worker, items):
+                        done[i] = rows
+                        bar.set_postfix_str(scenarios[i].name)
+                        bar.update()
     except KeyboardInterrupt:
-        if not rows:
+        if not done:
             raise
-        finished = len(rows) // 2
-        note = f" Interrupted after {finished} of {len(scenarios)} scenarios."
+        rows = [row for i in sorted(done) for row in done[i]]
+        note = f" Interrupted after {len(done)} of {len(scenarios)} scenarios."
         _write_summary(robot, args, out, labels, rows, note)
-        raise PartialRun(finished, len(scenarios)) from None
+        raise PartialRun(len(done), len(scenarios)) from None
+    rows = [row for i in sorted(done) for row in done[i]]
     _write_summary(robot, args, out, labels, rows)
     return rows
 
 
-def _run_scenarios(robot, scenarios, args, out, labels, rows, total) -> None:
-    """Both controllers on each scenario in turn, its figure written as it finishes."""
-    with tqdm(total=total, desc="A/B", unit="run", disable=args.no_progress) as bar:
-        for scenario in scenarios:
-            runs = {}
-            for key, ctrl in make_pair(robot, args).items():
-                bar.set_postfix_str(f"{scenario.name}/{key}")
-                runs[key] = run_one(robot, ctrl, scenario, args.rate, args.sim)
-                bar.update()
-            if not np.array_equal(
-                runs["qp"]["twist_cmd"], runs["dls"]["twist_cmd"], equal_nan=True
-            ):
-                raise TeleopIKError(f"unfair run: {scenario.name} streams differ")
-            dt = 1.0 / args.rate
-            rows += [summarize(scenario.name, k, a, dt) for k, a in runs.items()]
-            plot_scenario(
-                scenario.name, scenario.description, runs, labels, out / f"ab_{scenario.name}.png"
-            )
+def run_scenario(
+    robot: Robot, scenario: Scenario, args: argparse.Namespace, out: pathlib.Path, labels: dict
+) -> list[RunSummary]:
+    """Both controllers on one scenario, its figure written; its two summary rows."""
+    runs = {
+        key: run_one(robot, ctrl, scenario, args.rate, args.sim)
+        for key, ctrl in make_pair(robot, args).items()
+    }
+    if not np.array_equal(runs["qp"]["twist_cmd"], runs["dls"]["twist_cmd"], equal_nan=True):
+        raise TeleopIKError(f"unfair run: {scenario.name} streams differ")
+    dt = 1.0 / args.rate
+    rows = [summarize(scenario.name, k, a, dt) for k, a in runs.items()]
+    plot_scenario(
+        scenario.name, scenario.description, runs, labels, out / f"ab_{scenario.name}.png"
+    )
+    return rows
+
+
+MAX_JOBS = 8
+"""Default cap on worker processes (each holds its own MuJoCo, models and matplotlib)."""
+
+
+def job_count(requested: int | None, n_scenarios: int) -> int:
+    """Worker processes for ``n_scenarios``: ``requested``, or one per usable core (at
+    most ``MAX_JOBS``); never more than there are scenarios.
+    """
+    if requested is None:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        requested = min(cores or 1, MAX_JOBS)
+    return max(1, min(requested, n_scenarios))
+
+
+_WORKER: dict = {}
+"""A worker process's robot and run settings (set once by ``_start_worker``)."""
+
+
+def _start_worker(robot_name: str, args: argparse.Namespace, out: pathlib.Path, labels: dict):
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    _WORKER.update(robot=load_robot(robot_name), args=args, out=out, labels=labels)
+
+
+def _scenario_in_worker(item: tuple[int, Scenario]) -> tuple[int, list[RunSummary]]:
+    i, scenario = item
+    w = _WORKER
+    return i, run_scenario(w["robot"], scenario, w["args"], w["out"], w["labels"])
+
+
+def worker_pool(robot: Robot, args: argparse.Namespace, out: pathlib.Path, labels: dict, jobs: int):
+    """``jobs`` worker processes with the robot loaded (Python's default start method:
+    fork on Linux, a copy of this process; on exit, an interrupt or an error, terminated).
+    """
+    ctx = multiprocessing.get_context()
+    if ctx.get_start_method() == "forkserver":  # import this module once, fork from there
+        ctx.set_forkserver_preload([__name__])
+    return ctx.Pool(jobs, _start_worker, (robot.name, args, out, labels))
 
 
 def _write_summary(robot, args, out, labels, rows, note: str = "") -> None:

@@ -19,8 +19,10 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import resource  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import mink  # noqa: E402
 import mujoco  # noqa: E402
@@ -46,7 +48,7 @@ except ImportError:
     threadpool_info = None
 
 from .ab import build_parser as ab_parser  # noqa: E402
-from .ab import make_pair, run_one  # noqa: E402
+from .ab import job_count, make_pair, run_ab, run_one, select_scenarios  # noqa: E402
 from .bench_collision import collision_floor, print_floor  # noqa: E402
 from .bench_refs import BareDLS, DrakeDiffIK, FixedWork, PlainMink  # noqa: E402
 from .devices import DeviceCommand  # noqa: E402
@@ -423,6 +425,37 @@ def bench_ab_throughput(robot: Robot) -> dict[str, float]:
     return out
 
 
+def bench_ab_runner(robot: Robot) -> dict[int, float]:
+    """Wall seconds of ``python -m teleop.ab --scenario all``'s work (both controllers,
+    figures and tables) in one process and with one worker per core (jobs -> seconds).
+    """
+    scenarios = select_scenarios("all", RATE, robot)
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for jobs in sorted({1, job_count(None, len(scenarios))}):
+            args = ab_parser().parse_args(["--no-progress", "--jobs", str(jobs)])
+            t0 = time.perf_counter()
+            run_ab(robot, scenarios, args, Path(tmp) / str(jobs))
+            out[jobs] = time.perf_counter() - t0
+    return out
+
+
+def print_ab_runner(robot: Robot, seconds: dict[int, float]) -> None:
+    """One line: the runner's wall time and simulated seconds per wall second, per job count."""
+    simulated = sum(len(s.ticks) for s in select_scenarios("all", RATE, robot)) / RATE
+    parts = [
+        f"{jobs} job{'s' if jobs > 1 else ''}: {wall:.1f} s ({simulated / wall:.0f} scenario s "
+        "per wall s)"
+        for jobs, wall in seconds.items()
+    ]
+    if len(seconds) > 1:
+        parts.append(f"{seconds[1] / seconds[max(seconds)]:.2f} x faster with workers")
+    print(
+        f"A/B runner end to end (--scenario all, {simulated:.0f} simulated s through both "
+        "controllers, figures and tables): " + ", ".join(parts)
+    )
+
+
 def profile_qp(robot: Robot, twists) -> None:
     """Where a QP step's time goes (pyinstrument)."""
     if Profiler is None:
@@ -504,6 +537,8 @@ def run_bench(args: argparse.Namespace) -> int:
         "A/B runner throughput (random scenario, kinematic): "
         + ", ".join(f"{k}: {v:.0f} simulated s per wall s" for k, v in thr.items())
     )
+    if not args.quick:
+        print_ab_runner(robot, bench_ab_runner(robot))
     if not args.quick:
         print_targets(panda, thr["QP daqp, full safety"])
         full = float(np.median(panda["QP daqp, full safety"]))

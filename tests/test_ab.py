@@ -1,4 +1,10 @@
 import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -126,7 +132,8 @@ def test_an_interrupt_keeps_the_scenarios_that_finished(tmp_path, capsys, monkey
         return real(*args, **kwargs)
 
     monkeypatch.setattr(ab, "run_one", interrupted_in_the_second_scenario)
-    code = ab_main(["--scenario", "circle,stretch", "--out", str(tmp_path), "--no-progress"])
+    argv = ["--scenario", "circle,stretch", "--out", str(tmp_path), "--no-progress", "--jobs", "1"]
+    code = ab_main(argv)
     assert code == 130
     assert "the 1 of 2 scenarios that finished are in" in capsys.readouterr().err
     summary = (tmp_path / "ab_summary.md").read_text()
@@ -145,3 +152,55 @@ def test_an_interrupt_before_any_scenario_writes_nothing(tmp_path, capsys, monke
     assert ab_main(["--scenario", "circle", "--out", str(tmp_path), "--no-progress"]) == 130
     assert "nothing written" in capsys.readouterr().err
     assert not (tmp_path / "ab_summary.md").exists()
+
+
+def test_workers_give_the_numbers_of_one_process(panda, tmp_path):
+    scenarios = select_scenarios("up,circle", 60.0)
+    alone = run_ab(panda, scenarios, build_parser().parse_args(["--no-progress", "--jobs", "1"]),
+                   tmp_path / "one")  # fmt: skip
+    workers = run_ab(panda, scenarios, build_parser().parse_args(["--no-progress", "--jobs", "2"]),
+                     tmp_path / "two")  # fmt: skip
+    assert [(r.scenario, r.controller) for r in workers] == [
+        ("up", "qp"), ("up", "dls"), ("circle", "qp"), ("circle", "dls"),
+    ]  # fmt: skip
+    for a, b in zip(alone, workers, strict=True):
+        assert {k: v for k, v in a.as_dict().items() if k not in TIMING} == {
+            k: v for k, v in b.as_dict().items() if k not in TIMING
+        }
+    assert (tmp_path / "two" / "ab_up.png").stat().st_size > 20_000
+
+
+def test_job_count_is_capped_by_the_scenarios():
+    assert ab.job_count(None, 1) == 1  # one scenario: this process
+    assert ab.job_count(4, 2) == 2
+    assert 1 <= ab.job_count(None, 20) <= ab.MAX_JOBS
+    assert ab.job_count(3, 20) == 3
+
+
+def test_ctrl_c_with_workers_stops_them_and_keeps_what_finished(tmp_path):
+    out = tmp_path / "ab"
+    # The random scenario (180 s) is dealt first and outlasts the three short ones.
+    cmd = [sys.executable, "-m", "teleop.ab", "--scenario", "random,circle,up,stretch",
+           "--jobs", "2", "--out", str(out), "--no-progress"]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        deadline = time.monotonic() + 120
+        while not list(out.glob("ab_[csu]*.png")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not (out / "ab_random.png").exists(), "the machine ran random before the rest"
+        time.sleep(0.3)  # the finished scenario's rows reach the parent
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)  # the random run is not waited for
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert not (out / "ab_random.png").exists()
+    if (out / "ab_summary.md").exists():  # the finished scenarios' rows had arrived
+        summary = (out / "ab_summary.md").read_text()
+        assert "Interrupted after" in summary and "| random |" not in summary
+    time.sleep(0.5)
+    left = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout
+    assert left == "", "worker processes outlived the run"

@@ -51,6 +51,7 @@ def test_ctrl_c_in_a_repeat_prints_the_spread_of_the_runs_that_finished(monkeypa
     monkeypatch.setattr(bench, "bench_controllers", timed)
     monkeypatch.setattr(bench, "bench_teleop_tick", lambda robot, twists: np.full(100, 130.0))
     monkeypatch.setattr(bench, "bench_ab_throughput", lambda robot: {"QP daqp, full safety": 80.0})
+    monkeypatch.setattr(bench, "bench_ab_runner", lambda robot: {1: 10.0, 2: 6.0})
     monkeypatch.setattr(bench, "collision_floor", lambda *args: None)
     monkeypatch.setattr(bench, "print_floor", lambda *args: None)
     assert bench.main(["--repeat", "5"]) == 130
@@ -61,3 +62,11 @@ def test_ctrl_c_in_a_repeat_prints_the_spread_of_the_runs_that_finished(monkeypa
     )
     assert line.split()[:5] == ["met", "in", "2", "of", "3"]
     assert "iiwa 14" not in out  # nothing after the interrupted repeat
+
+
+def test_the_runner_line_gives_scenario_seconds_per_wall_second(panda, capsys):
+    bench.print_ab_runner(panda, {1: 11.5, 2: 5.75})
+    line = capsys.readouterr().out.strip()
+    assert "230 simulated s" in line  # the Panda's seven scenarios, both controllers each
+    assert "1 job: 11.5 s (20 scenario s per wall s)" in line
+    assert "2 jobs: 5.8 s (40 scenario s per wall s)" in line and "2.00 x faster" in line
