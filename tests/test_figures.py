@@ -5,6 +5,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+from teleop import figures
+from teleop.figures import Step, figure_steps, run_steps
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -32,8 +35,6 @@ def _recording(log, name, code):
 
 
 def test_an_interrupted_step_stops_the_rest_with_its_code(capsys):
-    from teleop.figures import Step, run_steps
-
     log = []
     steps = [
         Step("a", _recording(log, "a", 0)),
@@ -46,8 +47,6 @@ def test_an_interrupted_step_stops_the_rest_with_its_code(capsys):
 
 
 def test_a_failed_step_is_named_and_the_independent_ones_still_run(capsys):
-    from teleop.figures import Step, run_steps
-
     log = []
     steps = [
         Step("a", _recording(log, "a", 2)),
@@ -63,8 +62,6 @@ def test_a_failed_step_is_named_and_the_independent_ones_still_run(capsys):
 def test_the_dataset_figure_stops_where_its_recording_fails(tmp_path, monkeypatch):
     # The export and preview need the recording: they must not run on a missing log (the
     # copy of info.json was a FileNotFoundError traceback after them).
-    from teleop import figures
-
     calls = []
     monkeypatch.setattr(figures.app, "main", lambda argv: calls.append("record") or 1)
     monkeypatch.setattr(figures.export, "main", lambda argv: calls.append("export") or 0)
@@ -75,8 +72,6 @@ def test_the_dataset_figure_stops_where_its_recording_fails(tmp_path, monkeypatc
 
 
 def test_every_committed_figure_has_a_step(tmp_path):
-    from teleop.figures import figure_steps
-
     writes = [step.writes for step in figure_steps("figures", str(tmp_path))]
     assert writes[:3] == ["figures/ab_*", "figures/ur5e/ab_*", "figures/so_arm100/ab_*"]
     tracked = subprocess.run(
