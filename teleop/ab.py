@@ -9,11 +9,13 @@ to ``--out`` (default ``figures/``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import multiprocessing
 import os
 import pathlib
 import signal
 import sys
+import threading
 
 import numpy as np
 from tqdm import tqdm
@@ -163,6 +165,14 @@ def run_one(robot: Robot, controller, scenario: Scenario, rate: float, sim: str)
     return trace
 
 
+class Progress(tqdm):
+    """tqdm without its monitor thread: the thread outlives its bar (even a disabled one)
+    and then keeps the next run's workers from being forked (:func:`can_fork_workers`).
+    """
+
+    monitor_interval = 0
+
+
 class PartialRun(KeyboardInterrupt):
     """Interrupted: the summary of the scenarios that finished was written."""
 
@@ -187,16 +197,14 @@ def run_ab(
     progress = {"total": len(scenarios), "desc": "A/B", "unit": "scenario"}
     try:
         if jobs == 1:
-            with tqdm(**progress, disable=args.no_progress) as bar:
+            with Progress(**progress, disable=args.no_progress) as bar:
                 for i, scenario in enumerate(scenarios):
                     bar.set_postfix_str(scenario.name)
                     done[i] = run_scenario(robot, scenario, args, out, labels)
                     bar.update()
         else:
-            # The workers start before the progress bar's thread does (a fork copies threads'
-            # locks, not the threads).
             with worker_pool(robot, args, out, labels, jobs) as pool:
-                with tqdm(**progress, disable=args.no_progress) as bar:
+                with Progress(**progress, disable=args.no_progress) as bar:
                     order = sorted(range(len(scenarios)), key=lambda i: -len(scenarios[i].ticks))
                     items = ((i, scenarios[i]) for i in order)  # longest first
                     for i, rows in pool.imap_unordered(_scenario_in_worker, items):
@@ -237,10 +245,22 @@ MAX_JOBS = 8
 """Default cap on worker processes (each holds its own MuJoCo, models and matplotlib)."""
 
 
+def can_fork_workers() -> bool:
+    """Whether workers can be forked copies of this process: on Linux, and while this
+    process runs one thread (a fork copies other threads' locks, not the threads).
+    Elsewhere the scenarios run in this process: spawned workers would re-run the
+    caller's main script, and one that cannot start is restarted forever by the pool.
+    """
+    return sys.platform.startswith("linux") and threading.active_count() == 1
+
+
 def job_count(requested: int | None, n_scenarios: int) -> int:
     """Worker processes for ``n_scenarios``: ``requested``, or one per usable core (at
-    most ``MAX_JOBS``); never more than there are scenarios.
+    most ``MAX_JOBS``); never more than there are scenarios; 1 where workers cannot be
+    forked (:func:`can_fork_workers`).
     """
+    if not can_fork_workers():
+        return 1
     if requested is None:
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
         requested = min(cores or 1, MAX_JOBS)
@@ -248,12 +268,11 @@ def job_count(requested: int | None, n_scenarios: int) -> int:
 
 
 _WORKER: dict = {}
-"""A worker process's robot and run settings (set once by ``_start_worker``)."""
+"""The robot and run settings the forked workers inherit (set while their pool lives)."""
 
 
-def _start_worker(robot_name: str, args: argparse.Namespace, out: pathlib.Path, labels: dict):
+def _ignore_interrupts() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    _WORKER.update(robot=load_robot(robot_name), args=args, out=out, labels=labels)
 
 
 def _scenario_in_worker(item: tuple[int, Scenario]) -> tuple[int, list[RunSummary]]:
@@ -262,14 +281,17 @@ def _scenario_in_worker(item: tuple[int, Scenario]) -> tuple[int, list[RunSummar
     return i, run_scenario(w["robot"], scenario, w["args"], w["out"], w["labels"])
 
 
+@contextlib.contextmanager
 def worker_pool(robot: Robot, args: argparse.Namespace, out: pathlib.Path, labels: dict, jobs: int):
-    """``jobs`` worker processes with the robot loaded (Python's default start method:
-    fork on Linux, a copy of this process; on exit, an interrupt or an error, terminated).
+    """``jobs`` forked worker processes that inherit the robot and settings; terminated
+    on exit, an interrupt or an error too.
     """
-    ctx = multiprocessing.get_context()
-    if ctx.get_start_method() == "forkserver":  # import this module once, fork from there
-        ctx.set_forkserver_preload([__name__])
-    return ctx.Pool(jobs, _start_worker, (robot.name, args, out, labels))
+    _WORKER.update(robot=robot, args=args, out=out, labels=labels)
+    try:
+        with multiprocessing.get_context("fork").Pool(jobs, _ignore_interrupts) as pool:
+            yield pool
+    finally:
+        _WORKER.clear()
 
 
 def _write_summary(robot, args, out, labels, rows, note: str = "") -> None:

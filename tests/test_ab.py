@@ -3,6 +3,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -155,26 +156,50 @@ def test_an_interrupt_before_any_scenario_writes_nothing(tmp_path, capsys, monke
 
 
 def test_workers_give_the_numbers_of_one_process(panda, tmp_path):
-    scenarios = select_scenarios("up,circle", 60.0)
-    alone = run_ab(panda, scenarios, build_parser().parse_args(["--no-progress", "--jobs", "1"]),
-                   tmp_path / "one")  # fmt: skip
-    workers = run_ab(panda, scenarios, build_parser().parse_args(["--no-progress", "--jobs", "2"]),
-                     tmp_path / "two")  # fmt: skip
-    assert [(r.scenario, r.controller) for r in workers] == [
+    args = build_parser().parse_args(["--no-progress", "--jobs", "1"])
+    alone = run_ab(panda, select_scenarios("up,circle", 60.0), args, tmp_path / "one")
+    # Workers in a process of its own (this one may run other tests' threads: no fork).
+    r = subprocess.run(
+        [sys.executable, "-m", "teleop.ab", "--scenario", "up,circle", "--jobs", "2",
+         "--out", str(tmp_path / "two"), "--no-progress"],
+        capture_output=True, text=True, timeout=120, env=_env(),
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    with (tmp_path / "two" / "ab_summary.csv").open() as f:
+        workers = list(csv.DictReader(f))
+    assert [(w["scenario"], w["controller"]) for w in workers] == [
         ("up", "qp"), ("up", "dls"), ("circle", "qp"), ("circle", "dls"),
     ]  # fmt: skip
-    for a, b in zip(alone, workers, strict=True):
-        assert {k: v for k, v in a.as_dict().items() if k not in TIMING} == {
-            k: v for k, v in b.as_dict().items() if k not in TIMING
-        }
+    for a, w in zip(alone, workers, strict=True):
+        for key, value in a.as_dict().items():
+            if key not in TIMING and isinstance(value, int | float):
+                assert float(w[key]) == pytest.approx(value, rel=1e-12, abs=1e-15), key
     assert (tmp_path / "two" / "ab_up.png").stat().st_size > 20_000
 
 
-def test_job_count_is_capped_by_the_scenarios():
+def _env() -> dict:
+    return {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+
+
+def test_job_count_is_capped_by_the_scenarios(monkeypatch):
+    monkeypatch.setattr(ab, "can_fork_workers", lambda: True)
     assert ab.job_count(None, 1) == 1  # one scenario: this process
     assert ab.job_count(4, 2) == 2
     assert 1 <= ab.job_count(None, 20) <= ab.MAX_JOBS
     assert ab.job_count(3, 20) == 3
+    monkeypatch.setattr(ab, "can_fork_workers", lambda: False)
+    assert ab.job_count(3, 20) == 1
+
+
+def test_no_workers_are_forked_beside_another_thread():
+    stop = threading.Event()
+    thread = threading.Thread(target=stop.wait)
+    thread.start()
+    try:
+        assert not ab.can_fork_workers()
+    finally:
+        stop.set()
+        thread.join()
 
 
 def test_ctrl_c_with_workers_stops_them_and_keeps_what_finished(tmp_path):
@@ -182,8 +207,9 @@ def test_ctrl_c_with_workers_stops_them_and_keeps_what_finished(tmp_path):
     # The random scenario (180 s) is dealt first and outlasts the three short ones.
     cmd = [sys.executable, "-m", "teleop.ab", "--scenario", "random,circle,up,stretch",
            "--jobs", "2", "--out", str(out), "--no-progress"]  # fmt: skip
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env()
+    )
     try:
         deadline = time.monotonic() + 120
         while not list(out.glob("ab_[csu]*.png")) and time.monotonic() < deadline:
@@ -204,3 +230,12 @@ def test_ctrl_c_with_workers_stops_them_and_keeps_what_finished(tmp_path):
     time.sleep(0.5)
     left = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout
     assert left == "", "worker processes outlived the run"
+
+
+@pytest.mark.parametrize("flags", [["--no-progress"], []])
+def test_a_run_leaves_no_thread_behind(panda, tmp_path, flags):
+    # A progress bar's monitor thread outlived its bar and kept the next run in one process.
+    before = threading.active_count()
+    args = build_parser().parse_args([*flags, "--jobs", "1"])
+    run_ab(panda, select_scenarios("up", 60.0), args, tmp_path)
+    assert threading.active_count() == before
