@@ -203,11 +203,13 @@ def run_ab(
                     done[i] = run_scenario(robot, scenario, args, out, labels)
                     bar.update()
         else:
-            with worker_pool(robot, args, out, labels, jobs) as pool:
+            with worker_pool(robot, args, out, labels, jobs) as (pool, workers):
                 with Progress(**progress, disable=args.no_progress) as bar:
                     order = sorted(range(len(scenarios)), key=lambda i: -len(scenarios[i].ticks))
                     items = ((i, scenarios[i]) for i in order)  # longest first
-                    for i, rows in pool.imap_unordered(_scenario_in_worker, items):
+                    for i, rows in _results(
+                        pool.imap_unordered(_scenario_in_worker, items), workers
+                    ):
                         done[i] = rows
                         bar.set_postfix_str(scenarios[i].name)
                         bar.update()
@@ -283,15 +285,34 @@ def _scenario_in_worker(item: tuple[int, Scenario]) -> tuple[int, list[RunSummar
 
 @contextlib.contextmanager
 def worker_pool(robot: Robot, args: argparse.Namespace, out: pathlib.Path, labels: dict, jobs: int):
-    """``jobs`` forked worker processes that inherit the robot and settings; terminated
-    on exit, an interrupt or an error too.
+    """``jobs`` forked worker processes that inherit the robot and settings, and the
+    processes themselves; terminated on exit, an interrupt or an error too.
     """
     _WORKER.update(robot=robot, args=args, out=out, labels=labels)
+    others = set(multiprocessing.active_children())
     try:
         with multiprocessing.get_context("fork").Pool(jobs, _ignore_interrupts) as pool:
-            yield pool
+            yield pool, [p for p in multiprocessing.active_children() if p not in others]
     finally:
         _WORKER.clear()
+
+
+def _results(results, workers: list, poll: float = 0.5):
+    """The pool's results as they come; a worker that died (killed, out of memory) is an
+    error, not a wait forever for the scenario it took with it.
+    """
+    while True:
+        try:
+            yield results.next(timeout=poll)
+        except StopIteration:
+            return
+        except multiprocessing.TimeoutError:
+            dead = [p.exitcode for p in workers if p.exitcode is not None]
+            if dead:
+                raise TeleopIKError(
+                    f"an A/B worker process died (exit code {dead[0]}): run with --jobs 1 "
+                    "to see why"
+                ) from None
 
 
 def _write_summary(robot, args, out, labels, rows, note: str = "") -> None:
