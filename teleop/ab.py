@@ -9,13 +9,9 @@ to ``--out`` (default ``figures/``).
 from __future__ import annotations
 
 import argparse
-import contextlib
-import multiprocessing
-import os
 import pathlib
-import signal
 import sys
-import threading
+from functools import partial
 
 import numpy as np
 from tqdm import tqdm
@@ -24,6 +20,7 @@ from controller import DLSController, QPController, Robot, TeleopIKError, load_r
 
 from .ab_metrics import RunSummary, summarize
 from .ab_report import plot_overview, plot_scenario, write_tables
+from .ab_workers import in_workers, job_count
 from .cli_args import add_controller_options, non_negative, positive_int
 from .outputs import check_writable_folder
 from .plants import PhysicsPlant
@@ -167,7 +164,7 @@ def run_one(robot: Robot, controller, scenario: Scenario, rate: float, sim: str)
 
 class Progress(tqdm):
     """tqdm without its monitor thread: the thread outlives its bar (even a disabled one)
-    and then keeps the next run's workers from being forked (:func:`can_fork_workers`).
+    and then keeps the next run's workers from being forked (``can_fork_workers``).
     """
 
     monitor_interval = 0
@@ -203,13 +200,11 @@ def run_ab(
                     done[i] = run_scenario(robot, scenario, args, out, labels)
                     bar.update()
         else:
-            with worker_pool(robot, args, out, labels, jobs) as (pool, workers):
+            order = sorted(range(len(scenarios)), key=lambda i: -len(scenarios[i].ticks))
+            run = partial(run_scenario, robot, args=args, out=out, labels=labels)
+            with in_workers(run, scenarios, order, jobs) as results:
                 with Progress(**progress, disable=args.no_progress) as bar:
-                    order = sorted(range(len(scenarios)), key=lambda i: -len(scenarios[i].ticks))
-                    items = ((i, scenarios[i]) for i in order)  # longest first
-                    for i, rows in _results(
-                        pool.imap_unordered(_scenario_in_worker, items), workers
-                    ):
+                    for i, rows in results:  # longest first, as they finish
                         done[i] = rows
                         bar.set_postfix_str(scenarios[i].name)
                         bar.update()
@@ -241,78 +236,6 @@ def run_scenario(
         scenario.name, scenario.description, runs, labels, out / f"ab_{scenario.name}.png"
     )
     return rows
-
-
-MAX_JOBS = 8
-"""Default cap on worker processes (each holds its own MuJoCo, models and matplotlib)."""
-
-
-def can_fork_workers() -> bool:
-    """Whether workers can be forked copies of this process: on Linux, and while this
-    process runs one thread (a fork copies other threads' locks, not the threads).
-    Elsewhere the scenarios run in this process: spawned workers would re-run the
-    caller's main script, and one that cannot start is restarted forever by the pool.
-    """
-    return sys.platform.startswith("linux") and threading.active_count() == 1
-
-
-def job_count(requested: int | None, n_scenarios: int) -> int:
-    """Worker processes for ``n_scenarios``: ``requested``, or one per usable core (at
-    most ``MAX_JOBS``); never more than there are scenarios; 1 where workers cannot be
-    forked (:func:`can_fork_workers`).
-    """
-    if not can_fork_workers():
-        return 1
-    if requested is None:
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-        requested = min(cores or 1, MAX_JOBS)
-    return max(1, min(requested, n_scenarios))
-
-
-_WORKER: dict = {}
-"""The robot and run settings the forked workers inherit (set while their pool lives)."""
-
-
-def _ignore_interrupts() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-
-
-def _scenario_in_worker(item: tuple[int, Scenario]) -> tuple[int, list[RunSummary]]:
-    i, scenario = item
-    w = _WORKER
-    return i, run_scenario(w["robot"], scenario, w["args"], w["out"], w["labels"])
-
-
-@contextlib.contextmanager
-def worker_pool(robot: Robot, args: argparse.Namespace, out: pathlib.Path, labels: dict, jobs: int):
-    """``jobs`` forked worker processes that inherit the robot and settings, and the
-    processes themselves; terminated on exit, an interrupt or an error too.
-    """
-    _WORKER.update(robot=robot, args=args, out=out, labels=labels)
-    others = set(multiprocessing.active_children())
-    try:
-        with multiprocessing.get_context("fork").Pool(jobs, _ignore_interrupts) as pool:
-            yield pool, [p for p in multiprocessing.active_children() if p not in others]
-    finally:
-        _WORKER.clear()
-
-
-def _results(results, workers: list, poll: float = 0.5):
-    """The pool's results as they come; a worker that died (killed, out of memory) is an
-    error, not a wait forever for the scenario it took with it.
-    """
-    while True:
-        try:
-            yield results.next(timeout=poll)
-        except StopIteration:
-            return
-        except multiprocessing.TimeoutError:
-            dead = [p.exitcode for p in workers if p.exitcode is not None]
-            if dead:
-                raise TeleopIKError(
-                    f"an A/B worker process died (exit code {dead[0]}): run with --jobs 1 "
-                    "to see why"
-                ) from None
 
 
 def _write_summary(robot, args, out, labels, rows, note: str = "") -> None:

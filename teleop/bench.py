@@ -48,7 +48,8 @@ except ImportError:
     threadpool_info = None
 
 from .ab import build_parser as ab_parser  # noqa: E402
-from .ab import job_count, make_pair, run_ab, run_one, select_scenarios  # noqa: E402
+from .ab import make_pair, run_ab, run_one, select_scenarios  # noqa: E402
+from .ab_workers import job_count  # noqa: E402
 from .bench_collision import collision_floor, print_floor  # noqa: E402
 from .bench_refs import BareDLS, DrakeDiffIK, FixedWork, PlainMink  # noqa: E402
 from .devices import DeviceCommand  # noqa: E402

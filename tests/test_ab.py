@@ -181,27 +181,6 @@ def _env() -> dict:
     return {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
 
 
-def test_job_count_is_capped_by_the_scenarios(monkeypatch):
-    monkeypatch.setattr(ab, "can_fork_workers", lambda: True)
-    assert ab.job_count(None, 1) == 1  # one scenario: this process
-    assert ab.job_count(4, 2) == 2
-    assert 1 <= ab.job_count(None, 20) <= ab.MAX_JOBS
-    assert ab.job_count(3, 20) == 3
-    monkeypatch.setattr(ab, "can_fork_workers", lambda: False)
-    assert ab.job_count(3, 20) == 1
-
-
-def test_no_workers_are_forked_beside_another_thread():
-    stop = threading.Event()
-    thread = threading.Thread(target=stop.wait)
-    thread.start()
-    try:
-        assert not ab.can_fork_workers()
-    finally:
-        stop.set()
-        thread.join()
-
-
 def test_ctrl_c_with_workers_stops_them_and_keeps_what_finished(tmp_path):
     out = tmp_path / "ab"
     # The random scenario (180 s) is dealt first and outlasts the three short ones.
@@ -239,33 +218,3 @@ def test_a_run_leaves_no_thread_behind(panda, tmp_path, flags):
     args = build_parser().parse_args([*flags, "--jobs", "1"])
     run_ab(panda, select_scenarios("up", 60.0), args, tmp_path)
     assert threading.active_count() == before
-
-
-DIES_IN_A_WORKER = """
-import os, pathlib, sys
-from controller import TeleopIKError, load_robot
-from teleop import ab
-real = ab.run_scenario
-def dies_on_random(robot, scenario, *args):
-    if scenario.name == "random":
-        os._exit(3)  # as the out-of-memory killer would end it
-    return real(robot, scenario, *args)
-ab.run_scenario = dies_on_random
-robot = load_robot("panda")
-args = ab.build_parser().parse_args(["--no-progress", "--jobs", "2"])
-try:
-    ab.run_ab(robot, ab.select_scenarios("random,up", 60.0, robot), args, pathlib.Path(sys.argv[1]))
-except TeleopIKError as exc:
-    sys.exit(f"error: {exc}")
-"""
-
-
-def test_a_worker_that_dies_is_an_error_not_a_hang(tmp_path):
-    r = subprocess.run(
-        [sys.executable, "-c", DIES_IN_A_WORKER, str(tmp_path)],
-        capture_output=True, text=True, timeout=60, env=_env(),
-    )  # fmt: skip
-    assert r.returncode == 1
-    assert r.stderr.strip() == (
-        "error: an A/B worker process died (exit code 3): run with --jobs 1 to see why"
-    )

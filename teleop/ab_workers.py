@@ -1,0 +1,93 @@
+"""The A/B runner's scenarios side by side in forked worker processes.
+
+Workers are forked copies of this process (they inherit the robot, the settings and the
+function to run; only the scenarios and their results travel), so only on Linux and
+while this process runs one thread: a fork copies other threads' locks, not the threads,
+and spawned workers would re-run the caller's main script (the pool restarts a worker
+that cannot start, forever). Elsewhere the runner keeps to its own process.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+from controller import TeleopIKError
+
+MAX_JOBS = 8
+"""Default cap on worker processes (each holds its own MuJoCo, models and matplotlib)."""
+
+POLL = 0.5
+"""How often [s] the parent checks that its workers are alive while it waits."""
+
+_RUN: list[Callable[[Any], Any]] = []
+"""The function the forked workers run (inherited, never pickled; set while a pool lives)."""
+
+
+def can_fork_workers() -> bool:
+    """Whether workers can be forked: on Linux, with this process running one thread."""
+    return sys.platform.startswith("linux") and threading.active_count() == 1
+
+
+def job_count(requested: int | None, n_items: int) -> int:
+    """Worker processes for ``n_items``: ``requested``, or one per usable core (at most
+    ``MAX_JOBS``); never more than there are items; 1 where workers cannot be forked.
+    """
+    if not can_fork_workers():
+        return 1
+    if requested is None:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        requested = min(cores or 1, MAX_JOBS)
+    return max(1, min(requested, n_items))
+
+
+@contextlib.contextmanager
+def in_workers(
+    run: Callable[[Any], Any], items: Sequence, order: Sequence[int], jobs: int
+) -> Iterator[Iterator[tuple[int, Any]]]:
+    """``(i, run(items[i]))`` for every ``i`` of ``order`` (dealt in that order), as each
+    finishes in one of ``jobs`` forked workers. On exit (an interrupt, an error too) the
+    workers are terminated; a worker that dies is a TeleopIKError, not a wait forever.
+    """
+    _RUN.append(run)
+    others = set(multiprocessing.active_children())
+    try:
+        with multiprocessing.get_context("fork").Pool(jobs, _ignore_interrupts) as pool:
+            workers = [p for p in multiprocessing.active_children() if p not in others]
+            results = pool.imap_unordered(_run_one, ((i, items[i]) for i in order))
+            yield _as_they_come(results, workers)
+    finally:
+        _RUN.clear()
+
+
+def _ignore_interrupts() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+
+
+def _run_one(item: tuple[int, Any]) -> tuple[int, Any]:
+    i, value = item
+    return i, _RUN[0](value)
+
+
+def _as_they_come(results, workers: list) -> Iterator[tuple[int, Any]]:
+    """The pool's results; a worker that died (killed, out of memory) is an error: the
+    pool restarts it but never returns the result it took with it.
+    """
+    while True:
+        try:
+            yield results.next(timeout=POLL)
+        except StopIteration:
+            return
+        except multiprocessing.TimeoutError:
+            dead = [p.exitcode for p in workers if p.exitcode is not None]
+            if dead:
+                raise TeleopIKError(
+                    f"an A/B worker process died (exit code {dead[0]}): run with --jobs 1 "
+                    "to see why"
+                ) from None

@@ -1,0 +1,84 @@
+"""Forked workers for the A/B runner (the runner's use of them: test_ab.py)."""
+
+import os
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+from teleop import ab_workers
+
+ENV = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+
+
+def test_job_count_is_capped_by_the_scenarios(monkeypatch):
+    monkeypatch.setattr(ab_workers, "can_fork_workers", lambda: True)
+    assert ab_workers.job_count(None, 1) == 1  # one scenario: this process
+    assert ab_workers.job_count(4, 2) == 2
+    assert 1 <= ab_workers.job_count(None, 20) <= ab_workers.MAX_JOBS
+    assert ab_workers.job_count(3, 20) == 3
+    monkeypatch.setattr(ab_workers, "can_fork_workers", lambda: False)
+    assert ab_workers.job_count(3, 20) == 1
+
+
+def test_no_workers_are_forked_beside_another_thread():
+    stop = threading.Event()
+    thread = threading.Thread(target=stop.wait)
+    thread.start()
+    try:
+        assert not ab_workers.can_fork_workers()
+    finally:
+        stop.set()
+        thread.join()
+
+
+SQUARES = """
+import os
+from teleop.ab_workers import in_workers
+parent = os.getpid()
+with in_workers(lambda x: (x * x, os.getpid()), [1, 2, 3, 4], [3, 0, 2, 1], 2) as results:
+    got = list(results)
+assert sorted(i for i, _ in got) == [0, 1, 2, 3], got
+assert all(square == (i + 1) ** 2 for i, (square, _) in got), got
+assert parent not in {pid for _, (_, pid) in got}, "ran in the parent"
+print(len({pid for _, (_, pid) in got}))
+"""
+
+
+def test_every_item_is_run_once_in_a_worker():
+    # A function no pickle could carry (a lambda): the forked workers inherit it.
+    r = subprocess.run(
+        [sys.executable, "-c", SQUARES], capture_output=True, text=True, timeout=60, env=ENV
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() in ("1", "2")  # worker processes used
+
+
+DIES_IN_A_WORKER = """
+import os, pathlib, sys
+from controller import TeleopIKError, load_robot
+from teleop import ab
+real = ab.run_scenario
+def dies_on_random(robot, scenario, **settings):
+    if scenario.name == "random":
+        os._exit(3)  # as the out-of-memory killer would end it
+    return real(robot, scenario, **settings)
+ab.run_scenario = dies_on_random
+robot = load_robot("panda")
+args = ab.build_parser().parse_args(["--no-progress", "--jobs", "2"])
+try:
+    ab.run_ab(robot, ab.select_scenarios("random,up", 60.0, robot), args, pathlib.Path(sys.argv[1]))
+except TeleopIKError as exc:
+    sys.exit(f"error: {exc}")
+"""
+
+
+def test_a_worker_that_dies_is_an_error_not_a_hang(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-c", DIES_IN_A_WORKER, str(tmp_path)],
+        capture_output=True, text=True, timeout=60, env=ENV,
+    )  # fmt: skip
+    assert r.returncode == 1
+    assert r.stderr.strip() == (
+        "error: an A/B worker process died (exit code 3): run with --jobs 1 to see why"
+    )
