@@ -540,7 +540,6 @@ def run_bench(args: argparse.Namespace) -> int:
     )
     if not args.quick:
         print_ab_runner(robot, bench_ab_runner(robot))
-    if not args.quick:
         print_targets(panda, thr["QP daqp, full safety"])
         full = float(np.median(panda["QP daqp, full safety"]))
         print_floor(collision_floor(robot, twists, DT), full, len(twists))

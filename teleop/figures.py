@@ -87,13 +87,13 @@ def dataset_figure(out: str, tmp: str) -> int:
     return 0
 
 
-def web_screenshot() -> int:
+def web_screenshot(path: str) -> int:
     """``python -m teleop.web.screenshot`` in its own process (0 with a note if it cannot run)."""
     if not (shutil.which("chromium") and importlib.util.find_spec("playwright")):
-        print("\nskipped figures/web_page.png: needs chromium and playwright (see README)")
+        print(f"\nskipped {path}: needs chromium and playwright (see README)")
         return 0
-    print("\n$ python -m teleop.web.screenshot")
-    return subprocess.call([sys.executable, "-m", "teleop.web.screenshot"])
+    print(f"\n$ python -m teleop.web.screenshot --out {path}")
+    return subprocess.call([sys.executable, "-m", "teleop.web.screenshot", "--out", path])
 
 
 def figure_steps(out: str, tmp: str) -> list[Step]:
@@ -114,7 +114,7 @@ def figure_steps(out: str, tmp: str) -> list[Step]:
         args = ["--script", script, "--controller", controller, "--plot", f"{out}/{figure}"]
         steps.append(Step(f"{out}/{figure}", lambda a=args: _session(a, tmp)))
     steps.append(Step(f"{out}/dataset_frames.png", lambda: dataset_figure(out, tmp)))
-    steps.append(Step(f"{out}/web_page.png", web_screenshot))
+    steps.append(Step(f"{out}/web_page.png", lambda: web_screenshot(f"{out}/web_page.png")))
     return steps
 
 
