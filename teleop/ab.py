@@ -211,13 +211,17 @@ def run_ab(
     except KeyboardInterrupt:
         if not done:
             raise
-        rows = [row for i in sorted(done) for row in done[i]]
         note = f" Interrupted after {len(done)} of {len(scenarios)} scenarios."
-        _write_summary(robot, args, out, labels, rows, note)
+        _write_summary(robot, args, out, labels, _in_order(done), note)
         raise PartialRun(len(done), len(scenarios)) from None
-    rows = [row for i in sorted(done) for row in done[i]]
+    rows = _in_order(done)
     _write_summary(robot, args, out, labels, rows)
     return rows
+
+
+def _in_order(done: dict[int, list[RunSummary]]) -> list[RunSummary]:
+    """The finished scenarios' rows in the scenarios' order."""
+    return [row for i in sorted(done) for row in done[i]]
 
 
 def run_scenario(

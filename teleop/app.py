@@ -34,7 +34,7 @@ from .devices import DEVICES, CommandSource, DeviceError, ScriptSource
 from .devices.browser import BrowserControl, BrowserSource
 from .devices.pick_demo import PickDemoSource
 from .episodes import Episodes
-from .gc_pauses import freeze_setup, release_setup
+from .gc_pauses import frozen_setup
 from .hud import TextOverlay, draw_markers, hud_lines
 from .keymap import bindings_text
 from .outputs import OutputError, check_writable
@@ -474,57 +474,58 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
             web.stop()
         raise
     code, reason = 0, "error"
-    freeze_setup()  # no full garbage collection over the setup inside the loop
-    try:
-        if args.script:
-            reason = run_scripted(session, args.duration, args.inject_fault)
-        elif web is not None:
-            print(f"Teleop ready (browser): open {web.url}", flush=True)
-            if args.bind is None:
-                print(
-                    f"  from a laptop: ssh -N -L {web.gateway.port}:127.0.0.1:{web.gateway.port}"
-                    f" USER@THIS_HOST, then open http://localhost:{web.gateway.port}/",
-                    flush=True,
-                )
-            reason = run_web(session, web, args.duration, args.rate)
-        elif args.headless:
-            print(f"Teleop ready ({source.name}, headless).", flush=True)
-            reason = run_headless(session, args.duration, args.rate)
-        else:
-            print(f"Teleop ready ({source.name}). Keys:\n" + bindings_text(), flush=True)
-            viewer = mujoco.viewer.launch_passive(
-                robot.model, session.plant.data, show_left_ui=False, show_right_ui=False
-            )
-            with viewer.lock():
-                workspace_camera(robot, viewer.cam)
-            reason = run_interactive(session, viewer, args.duration, args.rate)
-    except KeyboardInterrupt:
-        code, reason = 130, "ctrl-c"
-    except SessionTerminated:
-        code, reason = 143, "sigterm"
-    except PlantError as exc:
-        code, reason = 3, str(exc)
-        print(f"teleop: error: {exc}", file=sys.stderr)
-    except Exception as exc:
-        code, reason = 1, f"error: {exc}"
-        print(f"teleop: error in the control loop: {type(exc).__name__}: {exc}", file=sys.stderr)
-    finally:
+    with frozen_setup():  # no full garbage collection over the setup inside the loop
         try:
-            plant.stop()  # a real arm is brought to rest before anything else
+            if args.script:
+                reason = run_scripted(session, args.duration, args.inject_fault)
+            elif web is not None:
+                print(f"Teleop ready (browser): open {web.url}", flush=True)
+                if args.bind is None:
+                    print(
+                        f"  from a laptop: ssh -N -L {web.gateway.port}:127.0.0.1:{web.gateway.port}"
+                        f" USER@THIS_HOST, then open http://localhost:{web.gateway.port}/",
+                        flush=True,
+                    )
+                reason = run_web(session, web, args.duration, args.rate)
+            elif args.headless:
+                print(f"Teleop ready ({source.name}, headless).", flush=True)
+                reason = run_headless(session, args.duration, args.rate)
+            else:
+                print(f"Teleop ready ({source.name}). Keys:\n" + bindings_text(), flush=True)
+                viewer = mujoco.viewer.launch_passive(
+                    robot.model, session.plant.data, show_left_ui=False, show_right_ui=False
+                )
+                with viewer.lock():
+                    workspace_camera(robot, viewer.cam)
+                reason = run_interactive(session, viewer, args.duration, args.rate)
+        except KeyboardInterrupt:
+            code, reason = 130, "ctrl-c"
+        except SessionTerminated:
+            code, reason = 143, "sigterm"
+        except PlantError as exc:
+            code, reason = 3, str(exc)
+            print(f"teleop: error: {exc}", file=sys.stderr)
         except Exception as exc:
-            print(f"teleop: error: stopping the {plant.mode} plant: {exc}", file=sys.stderr)
-            code = code or 3
-        source.stop()
-        session.close()
-        if web is not None:
-            session.log.meta["browser"] = vars(source.control.stats) | {
-                "refused": web.gateway.refused
-            }
-            web.stop()
-        if not write_outputs(session, paths, args.rate, reason) and code == 0:
-            code = 1
-        release_setup()
-        print(f"Session ended: {reason}", flush=True)
+            code, reason = 1, f"error: {exc}"
+            print(
+                f"teleop: error in the control loop: {type(exc).__name__}: {exc}", file=sys.stderr
+            )
+        finally:
+            try:
+                plant.stop()  # a real arm is brought to rest before anything else
+            except Exception as exc:
+                print(f"teleop: error: stopping the {plant.mode} plant: {exc}", file=sys.stderr)
+                code = code or 3
+            source.stop()
+            session.close()
+            if web is not None:
+                session.log.meta["browser"] = vars(source.control.stats) | {
+                    "refused": web.gateway.refused
+                }
+                web.stop()
+            if not write_outputs(session, paths, args.rate, reason) and code == 0:
+                code = 1
+            print(f"Session ended: {reason}", flush=True)
     return code, viewer
 
 
