@@ -394,6 +394,11 @@ def make_plant(args: argparse.Namespace, robot: Robot) -> Plant:
     """The plant the flags ask for; refuses unsafe combinations before anything moves."""
     name = args.plant or args.sim
     if name != "franky":
+        if args.host:
+            raise TeleopIKError(
+                f"--host is the robot's address for --plant franky (this session's plant is "
+                f"{name}); the browser page listens on --bind"
+            )
         return PLANTS[name](robot)
     if not args.host:
         raise TeleopIKError("--plant franky needs --host ADDRESS (franky-sim: --host 127.0.0.1)")

@@ -140,13 +140,17 @@ def load_log(path: str | pathlib.Path, robot: str | None = None) -> LoadedLog:
     path = pathlib.Path(path)
     if not path.is_file():
         raise SessionLogError(f"session log {str(path)!r} does not exist")
+    with path.open("rb") as f:
+        is_zip = f.read(4) == b"PK\x03\x04"
+    if not is_zip:  # numpy would try it as a pickle and say so
+        raise SessionLogError(
+            f"{path} is not a session log: not an .npz archive (write one with --log PATH)"
+        )
     try:
         with np.load(path, allow_pickle=False) as npz:
             data = {k: npz[k] for k in npz.files}
     except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
-        raise SessionLogError(
-            f"{path} is not a readable session log (truncated or not .npz: {exc})"
-        ) from None
+        raise SessionLogError(f"{path} is not a readable session log (truncated: {exc})") from None
     try:
         meta = json.loads(str(data.pop("meta")))
     except (KeyError, json.JSONDecodeError):

@@ -149,8 +149,19 @@ def test_unknown_script_and_bad_log_are_one_line_errors(tmp_path):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"garbage")
     r = run_cli("--script", str(bad))
-    assert r.returncode == 1 and "not a readable session log" in r.stderr
+    assert r.returncode == 1 and "not an .npz archive" in r.stderr
+    assert "pickle" not in r.stderr  # numpy's guess at a text file, not ours
     assert len(r.stderr.strip().splitlines()) == 1
+    bad.write_bytes(b"PK\x03\x04 a zip header, then nothing")
+    r = run_cli("--script", str(bad))
+    assert r.returncode == 1 and "not a readable session log (truncated" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_host_without_the_franky_plant_is_a_one_line_error():
+    r = run_cli("--web", "--host", "0.0.0.0", "--duration", "1")
+    assert r.returncode == 1 and "--host is the robot's address" in r.stderr
+    assert "--bind" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize(
