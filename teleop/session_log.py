@@ -138,6 +138,10 @@ def load_log(path: str | pathlib.Path, robot: str | None = None) -> LoadedLog:
 
     """
     path = pathlib.Path(path)
+    if path.is_dir():
+        raise SessionLogError(
+            f"{str(path)!r} is a folder, not a session log: pass its logs ({path / '*.npz'})"
+        )
     if not path.is_file():
         raise SessionLogError(f"session log {str(path)!r} does not exist")
     with path.open("rb") as f:

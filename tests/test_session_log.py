@@ -41,6 +41,18 @@ def test_missing_file(tmp_path):
         load_log(tmp_path / "nope.npz")
 
 
+def test_a_folder_names_its_logs(saved, tmp_path):
+    with pytest.raises(SessionLogError, match=r"is a folder, not a session log: .*\*\.npz"):
+        load_log(tmp_path)
+
+
+def test_a_file_that_is_no_archive(tmp_path):
+    text = tmp_path / "notes.npz"
+    text.write_text("not a log")
+    with pytest.raises(SessionLogError, match="not an .npz archive"):
+        load_log(text)
+
+
 def test_truncated_file(saved, tmp_path):
     _, path = saved
     cut = tmp_path / "cut.npz"
