@@ -17,6 +17,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import itertools  # noqa: E402
 import resource  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
@@ -65,6 +66,10 @@ DT = 1.0 / RATE
 WARMUP = 120
 ROUNDS = 3
 """Each variant runs the stream this many times, interleaved with the others."""
+CHUNKS = 6
+"""Within a round the variants take turns every 1/CHUNKS of the stream (230 steps), so a
+burst of machine noise is shared out among them (measured over 10 runs: core daqp x Drake
+0.85-0.99 with whole-stream turns, 0.94-0.97 with these)."""
 
 
 def stream(robot: Robot | None = None) -> list[np.ndarray]:
@@ -76,16 +81,31 @@ def stream(robot: Robot | None = None) -> list[np.ndarray]:
 
 def time_controller(ctrl, twists: list[np.ndarray]) -> np.ndarray:
     """Per-step wall times [us] of ``ctrl.step`` over the stream, after a warm-up."""
-    ctrl.reset(ctrl.robot.q_home)
-    for tw in twists[:WARMUP]:
-        ctrl.step(tw, DT)
-    ctrl.reset(ctrl.robot.q_home)
-    times = np.empty(len(twists))
-    for i, tw in enumerate(twists):
-        t0 = time.perf_counter()
-        ctrl.step(tw, DT)
-        times[i] = time.perf_counter() - t0
-    return times * 1e6
+    return time_controllers({"ctrl": ctrl}, twists, chunks=1)["ctrl"]
+
+
+def time_controllers(variants: dict, twists: list[np.ndarray], chunks: int) -> dict:
+    """Per-step wall times [us] of each variant's ``step`` over the stream, after a
+    warm-up, the variants taking turns every ``len(twists) / chunks`` steps (each keeps
+    its own state: the same steps as one run each, with the machine's noise of the whole
+    round shared out among them).
+    """
+    for ctrl in variants.values():
+        ctrl.reset(ctrl.robot.q_home)
+        for tw in twists[:WARMUP]:
+            ctrl.step(tw, DT)
+        ctrl.reset(ctrl.robot.q_home)
+    times = {label: np.empty(len(twists)) for label in variants}
+    edges = np.linspace(0, len(twists), chunks + 1).round().astype(int).tolist()
+    clock = time.perf_counter
+    for start, stop in itertools.pairwise(edges):
+        for label, ctrl in variants.items():
+            out = times[label]
+            for i in range(start, stop):
+                t0 = clock()
+                ctrl.step(twists[i], DT)
+                out[i] = clock() - t0
+    return {label: t * 1e6 for label, t in times.items()}
 
 
 class MinkSolveIK:
@@ -161,9 +181,9 @@ def bench_controllers(robot: Robot, twists, include_reference: bool) -> dict[str
         variants["ref: mink.solve_ik osqp (qpsolvers)"] = MinkSolveIK(robot, "osqp")
         variants[NOISE] = FixedWork(robot)
     out: dict[str, list[np.ndarray]] = {label: [] for label in variants}
-    for _ in range(ROUNDS):  # interleaved rounds: machine drift hits every variant alike
-        for label, ctrl in variants.items():
-            out[label].append(time_controller(ctrl, twists))
+    for _ in range(ROUNDS):  # interleaved: machine drift hits every variant alike
+        for label, t in time_controllers(variants, twists, CHUNKS).items():
+            out[label].append(t)
     return {label: np.array(t) for label, t in out.items()}
 
 

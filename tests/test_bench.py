@@ -70,3 +70,19 @@ def test_the_runner_line_gives_scenario_seconds_per_wall_second(panda, capsys):
     assert "230 simulated s" in line  # the Panda's seven scenarios, both controllers each
     assert "1 job: 11.5 s (20 scenario s per wall s)" in line
     assert "2 jobs: 5.8 s (40 scenario s per wall s)" in line and "2.00 x faster" in line
+
+
+def test_variants_taking_turns_step_exactly_as_they_would_alone(panda):
+    twists = bench.stream(panda)[:300]
+    alone = {name: bench.QPController(panda, **kw) for name, kw in _KINDS.items()}
+    for ctrl in alone.values():
+        bench.time_controller(ctrl, twists)
+    turns = {name: bench.QPController(panda, **kw) for name, kw in _KINDS.items()}
+    times = bench.time_controllers(turns, twists, chunks=7)
+    for name in _KINDS:
+        np.testing.assert_array_equal(turns[name].q, alone[name].q)  # every step, once, in order
+        assert times[name].shape == (300,) and (times[name] > 0).all()
+    assert not np.array_equal(turns["core"].q, turns["full"].q)  # two different controllers
+
+
+_KINDS = {"core": bench.CORE_PROBLEM, "full": {}}
