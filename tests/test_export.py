@@ -365,3 +365,19 @@ def test_preview_draws_the_frames_and_refuses_a_broken_dataset_in_one_line(datas
     r = run("teleop.dataset.preview", dataset, "--out", "/proc/frames.png")
     assert r.returncode == 2 and "cannot write the picture to /proc/frames.png" in r.stderr
     assert not (tmp_path / "b.png").exists()
+
+
+def test_preview_interrupted_while_writing_leaves_no_picture(
+    dataset, tmp_path, monkeypatch, capsys
+):
+    out = tmp_path / "frames.png"
+    real_savefig = preview.plt.Figure.savefig
+
+    def interrupted(fig, path, **kw):
+        real_savefig(fig, path, **kw)  # a whole file on disk, then Ctrl-C
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(preview.plt.Figure, "savefig", interrupted)
+    assert preview.main([str(dataset), "--frames", "2", "--out", str(out)]) == 130
+    assert capsys.readouterr().err == "preview: interrupted; no picture written\n"
+    assert list(tmp_path.iterdir()) == []  # neither the picture nor its partial file

@@ -46,7 +46,17 @@ def _reason(exc: Exception) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Write the picture; 2 with one line on stderr if the dataset cannot be read."""
+    """Write the picture; 2 with one line on stderr if the dataset cannot be read, 130
+    on Ctrl-C (no picture then).
+    """
+    try:
+        return _preview(argv)
+    except KeyboardInterrupt:
+        print("preview: interrupted; no picture written", file=sys.stderr)
+        return 130
+
+
+def _preview(argv: list[str] | None) -> int:
     p = argparse.ArgumentParser(prog="python -m teleop.dataset.preview", description=__doc__)
     p.add_argument("dataset")
     p.add_argument("--episode", type=int, default=0)
@@ -93,8 +103,14 @@ def main(argv: list[str] | None = None) -> int:
                 ax.set_ylabel(key.removeprefix("observation.images."), fontsize=10)
     fig.suptitle(f"{root.name}, episode {args.episode}: {task!r} ({fps} fps)", fontsize=10)
     fig.tight_layout()
-    pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=100)
+    out = pathlib.Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    partial = out.with_name(f".{out.name}.partial{out.suffix}")
+    try:  # a picture is whole or absent, however the write ends
+        fig.savefig(partial, dpi=100)
+        partial.replace(out)
+    finally:
+        partial.unlink(missing_ok=True)
     print(f"Wrote {args.out}")
     return 0
 
