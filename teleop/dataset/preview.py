@@ -16,6 +16,7 @@ import av
 import matplotlib.pyplot as plt
 import numpy as np
 import pyarrow.parquet as pq
+from matplotlib.backend_bases import FigureCanvasBase
 
 from ..outputs import OutputError, check_writable
 
@@ -65,6 +66,9 @@ def _preview(argv: list[str] | None) -> int:
     args = p.parse_args(argv)
     if args.frames < 1 or args.episode < 0:
         p.error("--frames must be >= 1 and --episode >= 0")
+    kind = pathlib.Path(args.out).suffix.removeprefix(".").lower() or "png"
+    if kind not in FigureCanvasBase.get_supported_filetypes():
+        p.error(f"--out: matplotlib cannot write .{kind} pictures (use .png, .pdf or .svg)")
     root = pathlib.Path(args.dataset)
     try:
         check_writable(args.out, "picture")
@@ -105,9 +109,9 @@ def _preview(argv: list[str] | None) -> int:
     fig.tight_layout()
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name(f".{out.name}.partial{out.suffix}")
+    partial = out.with_name(f".{out.name}.partial")
     try:  # a picture is whole or absent, however the write ends
-        fig.savefig(partial, dpi=100)
+        fig.savefig(partial, dpi=100, format=kind)
         partial.replace(out)
     finally:
         partial.unlink(missing_ok=True)
