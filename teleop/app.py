@@ -37,7 +37,7 @@ from .episodes import Episodes
 from .gc_pauses import frozen_setup
 from .hud import TextOverlay, draw_markers, hud_lines
 from .keymap import bindings_text
-from .outputs import OutputError, check_writable
+from .outputs import FIGURE_FORMATS, OutputError, check_writable
 from .pacing import pacer
 from .plants import PLANTS, FrankyPlant, Plant, PlantError
 from .plot import plot_condition, summary_lines
@@ -428,7 +428,7 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
     robot = scene_robot(args.robot, args.scene)
     paths = output_paths(args)
     for what, path in paths.items():
-        check_writable(path, what)
+        check_writable(path, what, FIGURE_FORMATS if what == "figure" else None)
     plant = make_plant(args, robot)
     source = make_source(args, robot, scene)
     viewer = None

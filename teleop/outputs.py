@@ -4,8 +4,16 @@ from __future__ import annotations
 
 import pathlib
 import tempfile
+from collections.abc import Collection
+
+from matplotlib.backend_bases import FigureCanvasBase
 
 from controller.exceptions import TeleopIKError
+
+FIGURE_FORMATS = frozenset(FigureCanvasBase.get_supported_filetypes())
+"""File suffixes (no dot) matplotlib writes figures as (png, pdf, svg, ...)."""
+SCREENSHOT_FORMATS = frozenset({"png", "jpg", "jpeg"})
+"""File suffixes a browser screenshot is written as."""
 
 
 class OutputError(TeleopIKError):
@@ -26,8 +34,11 @@ def _probe_folder(path: pathlib.Path) -> None:
         pass
 
 
-def check_writable(path: str | pathlib.Path, what: str = "output") -> pathlib.Path:
-    """Raise OutputError unless ``path`` can be created or overwritten.
+def check_writable(
+    path: str | pathlib.Path, what: str = "output", formats: Collection[str] | None = None
+) -> pathlib.Path:
+    """Raise OutputError unless ``path`` can be created or overwritten (and, if
+    ``formats`` are given, its suffix names one of them; none: the writer's default).
 
     The nearest existing ancestor must be a directory a file can be created in (a probe
     file is made and removed; missing folders are created when the file is written);
@@ -37,6 +48,11 @@ def check_writable(path: str | pathlib.Path, what: str = "output") -> pathlib.Pa
     path = pathlib.Path(path)
     if path.is_dir():
         raise OutputError(f"the {what} path {path} is a directory: give a file name")
+    kind = path.suffix.removeprefix(".").lower()
+    if formats is not None and kind and kind not in formats:
+        raise OutputError(
+            f"cannot write the {what} as .{kind} ({path}): use .{', .'.join(sorted(formats))}"
+        )
     try:
         if path.exists():
             with open(path, "ab"):

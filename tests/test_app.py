@@ -158,6 +158,14 @@ def test_unknown_script_and_bad_log_are_one_line_errors(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1
 
 
+def test_a_figure_format_matplotlib_lacks_is_refused_before_the_session(tmp_path):
+    log = tmp_path / "s.npz"
+    r = run_cli("--script", "circle", "--plot", str(tmp_path / "c.xyz"), "--log", str(log))
+    assert r.returncode == 2 and "cannot write the figure as .xyz" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not log.exists()  # refused before the session, not lost at its end
+
+
 def test_host_without_the_franky_plant_is_a_one_line_error():
     r = run_cli("--web", "--host", "0.0.0.0", "--duration", "1")
     assert r.returncode == 1 and "--host is the robot's address" in r.stderr

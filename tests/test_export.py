@@ -365,8 +365,8 @@ def test_preview_draws_the_frames_and_refuses_a_broken_dataset_in_one_line(datas
     r = run("teleop.dataset.preview", dataset, "--out", "/proc/frames.png")
     assert r.returncode == 2 and "cannot write the picture to /proc/frames.png" in r.stderr
     r = run("teleop.dataset.preview", dataset, "--out", tmp_path / "frames.xyz")
-    assert r.returncode == 2 and "cannot write .xyz pictures" in r.stderr
-    assert r.stderr.strip().splitlines()[-1].startswith("python -m teleop.dataset.preview: error")
+    assert r.returncode == 2 and "cannot write the picture as .xyz" in r.stderr
+    assert r.stderr.count("\n") == 1
     assert not (tmp_path / "b.png").exists()
 
 

@@ -4,7 +4,13 @@ from pathlib import Path
 
 import pytest
 
-from teleop.outputs import OutputError, check_writable, check_writable_folder
+from teleop.outputs import (
+    FIGURE_FORMATS,
+    SCREENSHOT_FORMATS,
+    OutputError,
+    check_writable,
+    check_writable_folder,
+)
 
 
 def test_a_missing_folder_under_a_writable_one_is_fine_and_not_created(tmp_path):
@@ -29,3 +35,15 @@ def test_a_folder_no_one_can_write_in_is_refused():
     # /proc takes no new files, not even from root (permission bits would not tell).
     with pytest.raises(OutputError, match="cannot write into the output folder /proc/figures"):
         check_writable_folder("/proc/figures")
+
+
+def test_a_figure_in_a_format_its_writer_lacks_is_refused_before_anything_runs(tmp_path):
+    with pytest.raises(
+        OutputError, match=r"cannot write the figure as \.xyz .*use .*\.pdf, .*\.png"
+    ):
+        check_writable(tmp_path / "c.xyz", "figure", FIGURE_FORMATS)
+    with pytest.raises(OutputError, match=r"as \.pdf .*use \.jpeg, \.jpg, \.png"):
+        check_writable(tmp_path / "s.pdf", "screenshot", SCREENSHOT_FORMATS)
+    for ok in ("c.png", "c.PDF", "c.svg", "c"):  # any case; no suffix: the writer's default
+        assert check_writable(tmp_path / ok, "figure", FIGURE_FORMATS) == tmp_path / ok
+    assert check_writable(tmp_path / "any.xyz") == tmp_path / "any.xyz"  # no formats given

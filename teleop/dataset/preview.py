@@ -16,9 +16,8 @@ import av
 import matplotlib.pyplot as plt
 import numpy as np
 import pyarrow.parquet as pq
-from matplotlib.backend_bases import FigureCanvasBase
 
-from ..outputs import OutputError, check_writable
+from ..outputs import FIGURE_FORMATS, OutputError, check_writable
 
 DEFAULT_OUT = "figures/dataset_frames.png"
 
@@ -67,11 +66,9 @@ def _preview(argv: list[str] | None) -> int:
     if args.frames < 1 or args.episode < 0:
         p.error("--frames must be >= 1 and --episode >= 0")
     kind = pathlib.Path(args.out).suffix.removeprefix(".").lower() or "png"
-    if kind not in FigureCanvasBase.get_supported_filetypes():
-        p.error(f"--out: matplotlib cannot write .{kind} pictures (use .png, .pdf or .svg)")
     root = pathlib.Path(args.dataset)
     try:
-        check_writable(args.out, "picture")
+        check_writable(args.out, "picture", FIGURE_FORMATS)
     except OutputError as exc:
         print(f"preview: error: {exc}", file=sys.stderr)
         return 2

@@ -20,7 +20,7 @@ from playwright.sync_api import sync_playwright
 
 from controller.registry import ROBOTS
 
-from ..outputs import OutputError, check_writable
+from ..outputs import SCREENSHOT_FORMATS, OutputError, check_writable
 
 DEFAULT_OUT = "figures/web_page.png"
 
@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robot", choices=sorted(ROBOTS), default="panda")
     args = p.parse_args(argv)
     try:
-        check_writable(args.out, "screenshot")
+        check_writable(args.out, "screenshot", SCREENSHOT_FORMATS)
     except OutputError as exc:
         print(f"screenshot: error: {exc}", file=sys.stderr)
         return 2
