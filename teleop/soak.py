@@ -41,6 +41,8 @@ REL_TOL = 1e-6
 """Relative tolerance on the velocity and acceleration limits (solver tolerance)."""
 CLEARANCE_REACH = 0.1
 """Pairs farther apart than this [m] are not measured exactly by the clearance check."""
+RATE = 60.0
+"""Control rate of the soak's loop [Hz]."""
 STEP_DEADLINE = 2.0
 """[s] a step may take before the soak calls it hung (steps take 0.1-1 ms; a hang is a
 loop that never ends: a hold's margin-slack search once looped forever)."""
@@ -223,7 +225,7 @@ def soak(
     solver: str,
     minutes: float,
     seed: int = 0,
-    rate: float = 60.0,
+    rate: float = RATE,
     progress: bool = False,
 ) -> SoakCounts:
     """Run the soak for ``minutes`` of simulated time; return the counts."""
@@ -323,8 +325,12 @@ def main(argv: list[str] | None = None) -> int:
             + (c.hung_step is not None)
         )
         ok &= bad == 0 and growth < 5.0
+        done = f"{args.minutes:g}"
+        if c.interrupted_step is not None or c.hung_step is not None:
+            done = f"{c.steps / (60.0 * RATE):.1f} of {args.minutes:g}"
         print(
-            f"\nSoak {robot.name} {solver}: {c.steps} steps ({args.minutes:g} simulated min, {c.wall_s:.0f} s wall)"
+            f"\nSoak {robot.name} {solver}: {c.steps} steps ({done} simulated min, "
+            f"{c.wall_s:.0f} s wall)"
         )
         if c.hung_step is not None:
             print(

@@ -89,6 +89,7 @@ def test_ctrl_c_prints_the_counts_so_far_and_no_verdict(panda, monkeypatch, caps
     assert "Soak panda daqp" in out and "Soak panda osqp" not in out  # stops there
     steps = int(out.split("Soak panda daqp: ")[1].split(" steps")[0])
     assert 400 < steps < 500  # the steps before the interrupt (some are homing moves)
+    assert f"{steps} steps ({steps / 3600:.1f} of 1 simulated min," in out  # not the full minute
 
 
 def test_the_setup_is_the_collectors_again_however_the_soak_ends(panda, monkeypatch):
