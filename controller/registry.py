@@ -58,6 +58,19 @@ class VelocityProfile:
 
 
 @dataclass(frozen=True)
+class TorqueServo:
+    """How the physics plant drives an arm whose model has torque motors on its joints
+    (no position servos): computed torque toward the IK's joint targets,
+    ``tau = M(q) (w^2 e + 2 zeta w de) + bias(q, qdot)`` with ``w = 2 pi bandwidth_hz``,
+    clipped to each motor's torque range (the role of a real arm's joint impedance mode).
+    """
+
+    bandwidth_hz: float = 10.0
+    """Closed-loop bandwidth of every joint [Hz]."""
+    damping_ratio: float = 1.0
+
+
+@dataclass(frozen=True)
 class GripperSpec:
     """A gripper the IK does not move: joints set directly, or an actuator in physics."""
 
@@ -127,6 +140,9 @@ class RobotSpec:
     """Position-dependent velocity limits, enforced by the QP when set."""
     j_max: tuple[float, ...] | None = None
     """Joint jerk limits [rad/s^3]: enforced between successive commands when set."""
+    torque_servo: TorqueServo | None = None
+    """The physics plant's joint control where the model drives the arm joints with
+    torque motors; None: ``--sim physics`` needs position actuators."""
 
     @property
     def n_arm(self) -> int:
@@ -211,6 +227,7 @@ ROBOTS: dict[str, RobotSpec] = {
         tcp_site="attachment_site",
         v_cartesian_max=(2.0, 2.5),
         singularity=SingularityParams(lower=80.0, hard_stop=400.0),
+        torque_servo=TorqueServo(),  # Menagerie's iiwa 14 has torque motors only
     ),
     "ur5e": RobotSpec(
         description="Universal Robots UR5e, 6-DoF (tool flange TCP)",

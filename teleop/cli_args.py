@@ -121,5 +121,8 @@ def add_controller_options(p: argparse.ArgumentParser) -> None:
         "--sim",
         choices=["kinematic", "physics"],
         default="kinematic",
-        help="kinematic: write qpos; physics: position actuators and mj_step",
+        help=(
+            "kinematic: write qpos; physics: the model's actuators (position servos, or "
+            "computed torque on torque motors) and mj_step"
+        ),
     )

@@ -75,10 +75,16 @@ def test_replay_of_a_log_reproduces_it(tmp_path, capsys):
     np.testing.assert_array_equal(a.arrays["q"], b.arrays["q"])
 
 
-def test_duration_and_physics_mode(tmp_path):
+@pytest.mark.parametrize(
+    "robot, tolerance",
+    [("panda", 0.05), ("iiwa14", 0.005)],  # position servos; computed torque on motors
+)
+def test_duration_and_physics_mode(tmp_path, robot, tolerance):
     assert (
         main(
             [
+                "--robot",
+                robot,
                 "--script",
                 "circle",
                 "--duration",
@@ -95,9 +101,9 @@ def test_duration_and_physics_mode(tmp_path):
     )
     log = load_log(tmp_path / "p.npz")
     assert len(log) == 120
-    # The position servos follow the IK's joint targets closely.
+    # The servos follow the IK's joint targets closely.
     err = np.abs(log.arrays["q_plant"][:, :7] - log.arrays["q"][:, :7]).max()
-    assert err < 0.05
+    assert err < tolerance
 
 
 def test_record_writes_a_video(tmp_path):
