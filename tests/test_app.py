@@ -172,6 +172,12 @@ def test_a_figure_format_matplotlib_lacks_is_refused_before_the_session(tmp_path
     assert not log.exists()  # refused before the session, not lost at its end
 
 
+def test_a_scene_on_an_arm_without_a_gripper_is_a_one_line_error():
+    r = run_cli("--robot", "iiwa14", "--scene", "pick_cube", "--sim", "physics", "--script", "pick")
+    assert r.returncode == 1 and "needs a robot with a gripper (panda, " in r.stderr
+    assert "not the KUKA LBR iiwa 14" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
 def test_host_without_the_franky_plant_is_a_one_line_error():
     r = run_cli("--web", "--host", "0.0.0.0", "--duration", "1")
     assert r.returncode == 1 and "--host is the robot's address" in r.stderr

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from controller.registry import RobotSpec
+from controller.registry import ROBOTS, RobotSpec
 
 from .base import Scene, SceneError
 
@@ -67,7 +67,11 @@ class PickCube(Scene):
     def edit(self, mjspec: mujoco.MjSpec, robot: RobotSpec) -> None:
         """Add the table, the cube, the target square and the two cameras."""
         if robot.gripper is None:
-            raise SceneError(f"--scene {self.name} needs a robot with a gripper, not {robot.name}")
+            with_gripper = ", ".join(name for name, spec in ROBOTS.items() if spec.gripper)
+            raise SceneError(
+                f"--scene {self.name} needs a robot with a gripper ({with_gripper}), not "
+                f"the {robot.description}"
+            )
         p = self.params
         G = mujoco.mjtGeom
         top = p.table_height
