@@ -84,6 +84,13 @@ class GripperSpec:
     ctrl_closed: float
     speed: float
     """Joint speed while opening or closing [m/s or rad/s]."""
+    approach_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    """TCP-frame axis pointing from the gripper toward what it grasps (a top-down grasp
+    points it down)."""
+    finger_axis: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    """TCP-frame axis the fingers close along."""
+    grasp_point: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Where a grasped object's centre sits between the open fingers, in the TCP frame [m]."""
 
 
 @dataclass(frozen=True)
@@ -304,6 +311,12 @@ ROBOTS: dict[str, RobotSpec] = {
             ctrl_open=1.0,
             ctrl_closed=-0.2,
             speed=2.0,
+            # The jaw points along the TCP's -y and closes along its x; the moving jaw
+            # swings in toward the fixed one, so an object sits 1.5 cm off the TCP (which
+            # is next to the fixed jaw's pad), 8 mm back from the tips.
+            approach_axis=(0.0, -1.0, 0.0),
+            finger_axis=(1.0, 0.0, 0.0),
+            grasp_point=(-0.015, -0.002, 0.0),
         ),
         collision_groups=(
             CollisionGroup(

@@ -185,7 +185,7 @@ def resolve_script(
     if spec == "pick":
         if not isinstance(scene, PickCube):
             raise TeleopIKError("--script pick flies --scene pick_cube: add --scene pick_cube")
-        return PickDemoSource(scene.params, rate, episodes)
+        return PickDemoSource(scene.params, robot.spec.gripper, rate, episodes)
     if spec in SCRIPTS:
         return ScriptSource(SCRIPTS[spec](rate))
     path = pathlib.Path(spec)
@@ -424,7 +424,7 @@ def run(args: argparse.Namespace) -> tuple[int, object]:
     if args.scene:
         if (args.plant or args.sim) != "physics":
             raise TeleopIKError(f"--scene {args.scene} runs in physics: add --sim physics")
-        scene = SCENES[args.scene]()
+        scene = SCENES[args.scene].for_robot(args.robot)
     robot = scene_robot(args.robot, args.scene)
     paths = output_paths(args)
     for what, path in paths.items():

@@ -102,7 +102,7 @@ def export(args: argparse.Namespace) -> pathlib.Path:
         raise ExportError(f"{out} exists: choose a new --out (nothing was written)")
     logs = load_sessions(args.sessions)
     robot_name, scene_name = logs[0].meta["robot"], logs[0].meta["scene"]
-    scene = SCENES[scene_name]()
+    scene = SCENES[scene_name].for_robot(robot_name)
     cameras = list(scene.cameras) if args.cameras is None else args.cameras.split(",")
     unknown = [c for c in cameras if c not in scene.cameras]
     if unknown or not cameras:

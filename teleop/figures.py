@@ -10,7 +10,8 @@
   to DLS (key C) and the stretch again;
 - ``dataset_frames.png`` and ``dataset_info.json``: three scripted pick-and-place
   episodes (``--scene pick_cube --script pick``) exported as a LeRobot v3.0 dataset,
-  frames of both cameras decoded from its videos, and its ``meta/info.json``;
+  frames of both cameras decoded from its videos, and its ``meta/info.json``; the same
+  on the SO-ARM100 (the LeRobot arm) in ``figures/so_arm100/``;
 - ``web_page.png``: the browser page (``python -m teleop.web.screenshot``; needs
   chromium and Playwright, skipped with a message without them).
 """
@@ -67,23 +68,25 @@ def run_steps(steps: list[Step]) -> int:
     return 0
 
 
-def dataset_figure(out: str, tmp: str) -> int:
-    """Record three scripted picks, export them, draw the frames, keep info.json; stops
-    at the first command that fails (each needs the one before it).
+def dataset_figure(out: str, tmp: str, robot: str = "panda") -> int:
+    """Record three scripted picks on ``robot``, export them, draw the frames, keep
+    info.json; stops at the first command that fails (each needs the one before it).
     """
-    demo = ["--scene", "pick_cube", "--sim", "physics", "--script", "pick", "--episodes", "3"]
+    demo = ["--robot", robot, "--scene", "pick_cube", "--sim", "physics", "--script", "pick"]
+    demo += ["--episodes", "3"]
+    log, dataset = f"{tmp}/{robot}_pick", f"{tmp}/{robot}_pick_demo"
     print(f"\n$ python -m teleop {' '.join(demo)}")
-    code = app.main([*demo, "--log", f"{tmp}/pick", "--plot", f"{tmp}/pick.png"])
+    code = app.main([*demo, "--log", log, "--plot", f"{log}.png"])
     if code:
         return code
-    print("\n$ python -m teleop.export ... --out pick_demo")
-    code = export.main([f"{tmp}/pick.npz", "--out", f"{tmp}/pick_demo"])
+    print(f"\n$ python -m teleop.export ... --out {robot}_pick_demo")
+    code = export.main([f"{log}.npz", "--out", dataset])
     if code:
         return code
-    code = preview.main([f"{tmp}/pick_demo", "--out", f"{out}/dataset_frames.png"])
+    code = preview.main([dataset, "--out", f"{out}/dataset_frames.png"])
     if code:
         return code
-    shutil.copy(f"{tmp}/pick_demo/meta/info.json", f"{out}/dataset_info.json")
+    shutil.copy(f"{dataset}/meta/info.json", f"{out}/dataset_info.json")
     return 0
 
 
@@ -114,6 +117,12 @@ def figure_steps(out: str, tmp: str) -> list[Step]:
         args = ["--script", script, "--controller", controller, "--plot", f"{out}/{figure}"]
         steps.append(Step(f"{out}/{figure}", lambda a=args: _session(a, tmp)))
     steps.append(Step(f"{out}/dataset_frames.png", lambda: dataset_figure(out, tmp)))
+    steps.append(
+        Step(
+            f"{out}/so_arm100/dataset_frames.png",
+            lambda: dataset_figure(f"{out}/so_arm100", tmp, "so_arm100"),
+        )
+    )
     steps.append(Step(f"{out}/web_page.png", lambda: web_screenshot(f"{out}/web_page.png")))
     return steps
 

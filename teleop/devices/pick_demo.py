@@ -1,8 +1,10 @@
 """A scripted demonstrator for ``--scene pick_cube``: Cartesian twists, like an operator.
 
 It flies the TCP through the QP exactly as a person on a device would (a world twist
-each tick, the gripper and episode keys as actions): above the cube with the fingers
-turned to its faces, down, close, lift, over the target, down, open, up, then Enter.
+each tick, the gripper and episode keys as actions): above the cube with the gripper
+pointing down and the fingers turned to its faces, down, close, lift, over the target,
+down, open, up, then Enter. Where the gripper points and how its fingers close come from
+the robot's registry entry (``GripperSpec``), the heights from the scene's layout.
 A phase that does not converge within ``phase_timeout`` ends the episode as a failure
 (Backspace). ``observe`` returns the TCP pose and the cube's pose from the plant.
 """
@@ -13,6 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+from controller.registry import GripperSpec
+from tasks.rotations import mat_to_quat, quat_error
 
 from ..keymap import Action
 from ..scenes import PickCubeParams
@@ -29,10 +34,8 @@ class PickDemoParams:
     gain: float = 3.0
     v_max: float = FULL_SPEED[0]
     w_max: float = FULL_SPEED[1]
-    hover: float = 0.12
-    """Height above the cube (and above the target) to approach from."""
     grasp_depth: float = 0.005
-    """TCP below the cube's centre when grasping."""
+    """The gripper's grasp point below the cube's centre when grasping."""
     tolerance: float = 0.006
     yaw_tolerance: float = 0.03
     close_time: float = 0.8
@@ -40,13 +43,33 @@ class PickDemoParams:
     phase_timeout: float = 8.0
 
 
-def finger_yaw_error(R_world_tcp: np.ndarray, cube_yaw: float) -> float:
-    """Yaw [rad] that turns the finger axis (the TCP's y) onto the nearest cube face
+def finger_yaw_error(
+    R_world_tcp: np.ndarray, cube_yaw: float, finger_axis=(0.0, 1.0, 0.0)
+) -> float:
+    """Yaw [rad] that turns the finger axis (TCP frame) onto the nearest cube face
     normal (the cube is symmetric every 90 deg).
     """
-    finger = R_world_tcp[:, 1]
+    finger = R_world_tcp @ finger_axis
     angle = np.arctan2(finger[1], finger[0])
     return float((cube_yaw - angle + np.pi / 4) % (np.pi / 2) - np.pi / 4)
+
+
+def grasp_rotation_error(
+    R_world_tcp: np.ndarray, cube_yaw: float, gripper: GripperSpec
+) -> np.ndarray:
+    """Rotation vector [rad, world axes] from the TCP's orientation to a top-down grasp of
+    the cube: the approach axis straight down, the finger axis on the nearest cube face
+    normal.
+    """
+    a, f = np.array(gripper.approach_axis), np.array(gripper.finger_axis)
+    finger_now = R_world_tcp @ f
+    yaw = np.arctan2(finger_now[1], finger_now[0]) + finger_yaw_error(R_world_tcp, cube_yaw, f)
+    a_world = np.array([0.0, 0.0, -1.0])
+    f_world = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    world = np.column_stack([a_world, f_world, np.cross(a_world, f_world)])
+    tcp = np.column_stack([a, f, np.cross(a, f)])
+    R_goal = world @ tcp.T
+    return quat_error(mat_to_quat(R_goal.ravel()), mat_to_quat(R_world_tcp.ravel()))
 
 
 class PickDemoSource(CommandSource):
@@ -58,12 +81,14 @@ class PickDemoSource(CommandSource):
     def __init__(
         self,
         scene: PickCubeParams,
+        gripper: GripperSpec,
         rate: float,
         episodes: int = 3,
         observe: Callable[[], Observation] | None = None,
         params: PickDemoParams | None = None,
     ):
         self.scene = scene
+        self.gripper = gripper
         self.dt = 1.0 / rate
         self.episodes = episodes
         self.observe = observe
@@ -88,12 +113,12 @@ class PickDemoSource(CommandSource):
         table = s.table_height + s.cube_half
         target = np.array([*s.target_center, table])
         goals = {
-            0: p_cube + [0, 0, p.hover],
+            0: p_cube + [0, 0, s.hover],
             1: p_cube - [0, 0, p.grasp_depth],
-            3: np.r_[self._grasp_xy, table + p.hover],
-            4: target + [0, 0, p.hover],
+            3: np.r_[self._grasp_xy, table + s.hover],
+            4: target + [0, 0, s.hover],
             5: target + [0, 0, 0.004],
-            7: target + [0, 0, p.hover],
+            7: target + [0, 0, s.hover],
         }
         return goals.get(self._phase)
 
@@ -108,13 +133,17 @@ class PickDemoSource(CommandSource):
         actions: tuple[Action, ...] = ()
         goal = self._goal(p_cube)
         if goal is not None:
-            error = goal - p_tcp
+            error = goal - (p_tcp + R_tcp @ self.gripper.grasp_point)
             v = p.gain * error
             speed = np.linalg.norm(v)
             twist[:3] = v if speed <= p.v_max else v * (p.v_max / speed)
-            yaw = finger_yaw_error(R_tcp, cube_yaw) if self._phase <= 1 else 0.0
-            twist[5] = np.clip(p.gain * yaw, -p.w_max, p.w_max)
-            if np.linalg.norm(error) < p.tolerance and abs(yaw) < p.yaw_tolerance:
+            turn = np.zeros(3)
+            if self._phase <= 1:  # after the grasp the orientation is held
+                turn = grasp_rotation_error(R_tcp, cube_yaw, self.gripper)
+            w = p.gain * turn
+            w_norm = np.linalg.norm(w)
+            twist[3:] = w if w_norm <= p.w_max else w * (p.w_max / w_norm)
+            if np.linalg.norm(error) < p.tolerance and np.linalg.norm(turn) < p.yaw_tolerance:
                 if self._phase == 1:
                     self._grasp_xy = p_cube[:2].copy()
                 self._next_phase()

@@ -11,7 +11,7 @@ SCENES: dict[str, type[Scene]] = {"pick_cube": PickCube}
 
 def scene_robot(robot: str, scene: str | None) -> Robot:
     """The robot in a scene (the plain robot for None): what a session with them ran."""
-    return load_robot(robot, edit=None if scene is None else SCENES[scene]().edit)
+    return load_robot(robot, edit=None if scene is None else SCENES[scene].for_robot(robot).edit)
 
 
 __all__ = ["SCENES", "PickCube", "PickCubeParams", "Scene", "SceneError", "scene_robot"]

@@ -22,6 +22,11 @@ class Scene(abc.ABC):
     cameras: tuple[str, ...] = ()
     """Named cameras the scene adds (rendered by the dataset export)."""
 
+    @classmethod
+    def for_robot(cls, robot: str) -> Scene:
+        """The scene for ``robot`` (a registry name): the same for every arm by default."""
+        return cls()
+
     @abc.abstractmethod
     def edit(self, mjspec: mujoco.MjSpec, robot: RobotSpec) -> None:
         """Add the scene to the robot's MjSpec before it is compiled."""

@@ -52,6 +52,43 @@ class PickCubeParams:
     """Cube centre within this of resting on the table [m]."""
     rest_speed: float = 0.05
     """Cube counted at rest below this speed [m/s]."""
+    front_camera: tuple[float, float, float] = (0.75, 0.1, 0.65)
+    """The front camera's position [m] from the table centre (at its top)."""
+    front_look: tuple[float, float, float] = (-0.1, 0.05, 0.12)
+    """Where it looks [m], from the table centre (at its top)."""
+    wrist_camera: tuple[float, float, float] = (-0.07, 0.0, 0.05)
+    """The wrist camera's position [m] in the frame of the body that carries the TCP."""
+    wrist_look: tuple[float, float, float] = (0.04, 0.0, 0.1)
+    """Where it looks [m], from the TCP, in that frame."""
+    wrist_up: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    """Its image's up direction, in that frame."""
+    hover: float = 0.12
+    """Height above the cube (and the target) a pick approaches from [m]."""
+
+
+LAYOUTS: dict[str, PickCubeParams] = {
+    # The SO-ARM100 faces -y, reaches about 0.25 m with its jaw pointing down, and stands
+    # on the floor: a low table in front of it, a 3 cm cube (its jaw opens 5 cm).
+    "so_arm100": PickCubeParams(
+        table_center=(0.0, -0.23),
+        table_half=(0.2, 0.1),  # its near edge clear of the base's turning link
+        table_height=0.04,
+        cube_half=0.015,
+        cube_mass=0.02,
+        cube_x=(-0.05, 0.05),
+        cube_y=(-0.23, -0.18),
+        target_center=(0.12, -0.19),
+        target_half=0.04,
+        front_camera=(0.05, -0.42, 0.3),
+        front_look=(0.0, 0.05, 0.03),
+        wrist_camera=(-0.03, 0.0, 0.05),  # over the jaw's back, looking past its tip
+        wrist_look=(-0.015, -0.05, 0.0),
+        wrist_up=(0.0, -1.0, 0.0),
+        hover=0.05,  # higher, a top-down jaw runs into the wrist pitch's limit
+    ),
+}
+"""Each arm's layout (its reach, its facing, its gripper); the Panda's and the FR3's by
+default."""
 
 
 class PickCube(Scene):
@@ -63,6 +100,11 @@ class PickCube(Scene):
 
     def __init__(self, params: PickCubeParams | None = None):
         self.params = params or PickCubeParams()
+
+    @classmethod
+    def for_robot(cls, robot: str) -> PickCube:
+        """The scene laid out for ``robot`` (a registry name)."""
+        return cls(LAYOUTS.get(robot))
 
     def edit(self, mjspec: mujoco.MjSpec, robot: RobotSpec) -> None:
         """Add the table, the cube, the target square and the two cameras."""
@@ -105,15 +147,15 @@ class PickCube(Scene):
             condim=4,
             rgba=[0.85, 0.15, 0.1, 1],
         )
-        front = np.array([p.table_center[0] + 0.75, 0.1, top + 0.65])
-        look = np.array([p.table_center[0] - 0.1, 0.05, top + 0.12])
+        centre = np.array([*p.table_center, top])
+        front, look = centre + p.front_camera, centre + p.front_look
         world.add_camera(name="front", pos=front, quat=look_at_quat(front, look), fovy=50)
         tcp = robot.tcp_add.pos if robot.tcp_add else (0.0, 0.0, 0.1)
-        wrist_pos = np.array([-0.07, 0.0, 0.05])
+        wrist_pos = np.array(p.wrist_camera)
         mjspec.body(robot.tcp_add.body if robot.tcp_add else "hand").add_camera(
             name="wrist",
             pos=wrist_pos,
-            quat=look_at_quat(wrist_pos, np.array(tcp) + [0.04, 0, 0.1], up=(1.0, 0.0, 0.0)),
+            quat=look_at_quat(wrist_pos, np.array(tcp) + p.wrist_look, up=p.wrist_up),
             fovy=75,
         )
 
