@@ -52,7 +52,7 @@ def test_a_gripper_already_in_its_grasp_needs_no_turn():
     np.testing.assert_allclose(w, [0, 0, 0.1], atol=1e-9)
 
 
-@pytest.mark.parametrize("robot", ["panda", "so_arm100"])
+@pytest.mark.parametrize("robot", [name for name, spec in ROBOTS.items() if spec.gripper])
 def test_the_scripted_pick_places_the_cube_on_each_arm(robot, tmp_path):
     log = tmp_path / "pick"
     r = subprocess.run(
