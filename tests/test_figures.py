@@ -34,26 +34,21 @@ def _recording(log, name, code):
     return run
 
 
+def _steps(log, **codes):
+    """Steps named by the keywords, each logging its name and returning its code."""
+    return [Step(name, _recording(log, name, code)) for name, code in codes.items()]
+
+
 def test_an_interrupted_step_stops_the_rest_with_its_code(capsys):
     log = []
-    steps = [
-        Step("a", _recording(log, "a", 0)),
-        Step("b", _recording(log, "b", 130)),
-        Step("c", _recording(log, "c", 0)),
-    ]
-    assert run_steps(steps) == 130
+    assert run_steps(_steps(log, a=0, b=130, c=0)) == 130
     assert log == ["a", "b"]
     assert "interrupted while writing b" in capsys.readouterr().err
 
 
 def test_a_failed_step_is_named_and_the_independent_ones_still_run(capsys):
     log = []
-    steps = [
-        Step("a", _recording(log, "a", 2)),
-        Step("b", _recording(log, "b", 0)),
-        Step("c", _recording(log, "c", 1)),
-    ]
-    assert run_steps(steps) == 1
+    assert run_steps(_steps(log, a=2, b=0, c=1)) == 1
     assert log == ["a", "b", "c"]
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["teleop.figures: error: 2 of 3 steps failed (see above): a; c"]

@@ -37,20 +37,28 @@ class PickDemoParams:
     grasp_depth: float = 0.005
     """The gripper's grasp point below the cube's centre when grasping."""
     tolerance: float = 0.006
-    yaw_tolerance: float = 0.03
+    angle_tolerance: float = 0.03
+    """Largest turn [rad] left to the grasp orientation when a phase counts as reached."""
     close_time: float = 0.8
     open_time: float = 0.6
     phase_timeout: float = 8.0
 
 
-def finger_yaw_error(
-    R_world_tcp: np.ndarray, cube_yaw: float, finger_axis=(0.0, 1.0, 0.0)
-) -> float:
+def _finger_angle(R_world_tcp: np.ndarray, finger_axis) -> float:
+    """Heading [rad] of the finger axis (TCP frame) in the world's xy plane."""
+    finger = R_world_tcp @ finger_axis
+    return float(np.arctan2(finger[1], finger[0]))
+
+
+def finger_yaw_error(R_world_tcp: np.ndarray, cube_yaw: float, finger_axis) -> float:
     """Yaw [rad] that turns the finger axis (TCP frame) onto the nearest cube face
     normal (the cube is symmetric every 90 deg).
     """
-    finger = R_world_tcp @ finger_axis
-    angle = np.arctan2(finger[1], finger[0])
+    return _to_nearest_face(_finger_angle(R_world_tcp, finger_axis), cube_yaw)
+
+
+def _to_nearest_face(angle: float, cube_yaw: float) -> float:
+    """Turn [rad] from heading ``angle`` to the nearest of the cube's four face normals."""
     return float((cube_yaw - angle + np.pi / 4) % (np.pi / 2) - np.pi / 4)
 
 
@@ -62,8 +70,8 @@ def grasp_rotation_error(
     normal.
     """
     a, f = np.array(gripper.approach_axis), np.array(gripper.finger_axis)
-    finger_now = R_world_tcp @ f
-    yaw = np.arctan2(finger_now[1], finger_now[0]) + finger_yaw_error(R_world_tcp, cube_yaw, f)
+    angle = _finger_angle(R_world_tcp, f)
+    yaw = angle + _to_nearest_face(angle, cube_yaw)
     a_world = np.array([0.0, 0.0, -1.0])
     f_world = np.array([np.cos(yaw), np.sin(yaw), 0.0])
     world = np.column_stack([a_world, f_world, np.cross(a_world, f_world)])
@@ -143,7 +151,7 @@ class PickDemoSource(CommandSource):
             w = p.gain * turn
             w_norm = np.linalg.norm(w)
             twist[3:] = w if w_norm <= p.w_max else w * (p.w_max / w_norm)
-            if np.linalg.norm(error) < p.tolerance and np.linalg.norm(turn) < p.yaw_tolerance:
+            if np.linalg.norm(error) < p.tolerance and np.linalg.norm(turn) < p.angle_tolerance:
                 if self._phase == 1:
                     self._grasp_xy = p_cube[:2].copy()
                 self._next_phase()
