@@ -98,11 +98,13 @@ class Controller(abc.ABC):
         self,
         robot: Robot,
         leash: Leash | None = None,
-        singularity: SingularityParams | None = None,
+        singularity: SingularityParams | str | None = None,
         command_timeout: float = 0.1,
     ):
         if not (np.isfinite(command_timeout) and command_timeout > 0):
             raise InvalidParameterError(f"command_timeout must be > 0 s, got {command_timeout}")
+        if singularity == "robot":
+            singularity = robot.spec.singularity
         if singularity is not None and not isinstance(singularity, SingularityParams):
             raise InvalidParameterError(
                 f"singularity takes SingularityParams, 'robot' (the registry entry's) or None "

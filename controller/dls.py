@@ -59,8 +59,6 @@ class DLSController(Controller):
         slowdown is off by default (pass ``SingularityParams()``, or "robot" for the
         registry entry's thresholds, to turn it on).
         """
-        if singularity == "robot":
-            singularity = robot.spec.singularity
         self.params = build_params(DLSParams, "DLS", **params)
         self._lambda2_eye = self.params.damping**2 * np.eye(6)
         self._e = np.empty(6)

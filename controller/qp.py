@@ -133,8 +133,6 @@ class QPController(Controller):
             params["posture_cost"] = robot.spec.posture_cost
         if params.get("orientation_cost") is None:
             params["orientation_cost"] = robot.spec.orientation_cost
-        if singularity == "robot":
-            singularity = robot.spec.singularity
         self.params = build_params(QPParams, "QP", solver=solver, **params)
         p = self.params
         self.frame_task = mink.FrameTask(
