@@ -52,7 +52,13 @@ from .ab import build_parser as ab_parser  # noqa: E402
 from .ab import make_pair, run_ab, run_one, select_scenarios  # noqa: E402
 from .ab_workers import job_count  # noqa: E402
 from .bench_collision import collision_floor, print_floor  # noqa: E402
-from .bench_refs import BareDLS, DrakeDiffIK, FixedWork, PlainMink  # noqa: E402
+from .bench_refs import (  # noqa: E402
+    BareDLS,
+    DrakeDiffIK,
+    FixedWork,
+    PlainMink,
+    RepeatedStep,
+)
 from .devices import DeviceCommand  # noqa: E402
 from .scenarios import build_scenarios  # noqa: E402
 from .session import Session  # noqa: E402
@@ -96,16 +102,30 @@ def time_controllers(variants: dict, twists: list[np.ndarray], chunks: int) -> d
             ctrl.step(tw, DT)
         ctrl.reset(ctrl.robot.q_home)
     times = {label: np.empty(len(twists)) for label in variants}
-    edges = np.linspace(0, len(twists), chunks + 1).round().astype(int).tolist()
+    edges = turn_edges(len(twists), chunks).tolist()
     clock = time.perf_counter
     for start, stop in itertools.pairwise(edges):
         for label, ctrl in variants.items():
             out = times[label]
+            times_itself = getattr(ctrl, "times_itself", False)
             for i in range(start, stop):
                 t0 = clock()
                 ctrl.step(twists[i], DT)
-                out[i] = clock() - t0
+                out[i] = ctrl.step_time if times_itself else clock() - t0
     return {label: t * 1e6 for label, t in times.items()}
+
+
+def turn_edges(n_steps: int, chunks: int) -> np.ndarray:
+    """Where the variants' turns start (and the last one ends): ``chunks + 1`` step indices."""
+    return np.linspace(0, n_steps, chunks + 1).round().astype(int)
+
+
+def turn_starts(n_steps: int, chunks: int) -> np.ndarray:
+    """The first step of each turn: it runs on caches full of the other variants' data
+    (measured on the Panda: 3x the median step, 18 of the 42 samples above a core QP's
+    p99 over 3 rounds), a cost of the interleave, not of the step in a loop.
+    """
+    return turn_edges(n_steps, chunks)[:-1]
 
 
 class MinkSolveIK:
@@ -163,8 +183,13 @@ def work_tail(times: np.ndarray) -> float:
     return float(np.percentile(fastest, 99) / np.median(fastest))
 
 
-def bench_controllers(robot: Robot, twists, include_reference: bool) -> dict[str, np.ndarray]:
-    """Step times [us] (rounds x steps) of every controller variant on one robot."""
+def bench_controllers(
+    robot: Robot, twists, include_reference: bool, cold: dict | None = None
+) -> dict[str, np.ndarray]:
+    """Step times [us] (rounds x steps) of every controller variant on one robot, the
+    first step of each turn left out (:func:`turn_starts`; into ``cold`` if given, per
+    variant).
+    """
     variants: dict[str, object] = {"DLS (closed form)": DLSController(robot)}
     for solver in ("daqp", "osqp", "quadprog", "proxqp"):
         if solver in qpsolvers.available_solvers:
@@ -180,21 +205,33 @@ def bench_controllers(robot: Robot, twists, include_reference: bool) -> dict[str
         variants["ref: mink.solve_ik daqp + metrics"] = MinkSolveIK(robot, "daqp")
         variants["ref: mink.solve_ik osqp (qpsolvers)"] = MinkSolveIK(robot, "osqp")
         variants[NOISE] = FixedWork(robot)
+        core = QPController(robot, solver="daqp", **CORE_PROBLEM)
+        variants[REPEATED] = RepeatedStep(core, twists, DT, REPEATED_AT)
     out: dict[str, list[np.ndarray]] = {label: [] for label in variants}
     for _ in range(ROUNDS):  # interleaved: machine drift hits every variant alike
         for label, t in time_controllers(variants, twists, CHUNKS).items():
             out[label].append(t)
-    return {label: np.array(t) for label, t in out.items()}
+    starts = turn_starts(len(twists), CHUNKS)
+    if cold is not None:
+        cold.update({label: np.array(t)[:, starts] for label, t in out.items()})
+    return {label: np.delete(np.array(t), starts, axis=1) for label, t in out.items()}
 
 
 BARE = "ref: bare closed-form DLS (the lab)"
 MINK = "ref: plain mink.solve_ik daqp"
 DRAKE = "ref: Drake DoDifferentialInverseKinematics"
 NOISE = "ref: fixed work, no IK (machine noise)"
+REPEATED = "ref: QP daqp, one step repeated (noise)"
+REPEATED_AT = 600
+"""The stream step the repeated reference takes every time (the stretch, arm moving)."""
 
 
-def print_table(title: str, results: dict[str, np.ndarray], base: str) -> None:
-    """Median, p99 and ratios to ``base``, the bare DLS and Drake (measured in this run)."""
+def print_table(
+    title: str, results: dict[str, np.ndarray], base: str, cold: dict | None = None
+) -> None:
+    """Median, p99 and ratios to ``base``, the bare DLS and Drake (measured in this run);
+    with ``cold`` (the turns' first steps), how much those cost.
+    """
     b = np.median(results[base])
     refs = [(name, np.median(results[name])) for name in (BARE, DRAKE) if name in results]
     print(f"\n{title}")
@@ -213,6 +250,15 @@ def print_table(title: str, results: dict[str, np.ndarray], base: str) -> None:
         f"  work: p99/median of each step's fastest of the {ROUNDS} rounds (the spread of the "
         "work itself, machine noise removed)"
     )
+    if cold:
+        label = "QP daqp" if "QP daqp" in cold else base
+        n = cold[label].size
+        print(
+            f"  Not counted: the first step of each variant's turn ({n} of "
+            f"{n + results[label].size} samples), on caches the other variants' turns filled: "
+            f"{label} {np.median(cold[label]):.0f} us median there, "
+            f"{np.median(cold[label]) / np.median(results[label]):.1f} x its other steps."
+        )
 
 
 def target_rows(
@@ -255,10 +301,13 @@ def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None
     print("\nTargets (ratio measured in this run; met if <= the bound):")
     for label, ratio, bound in target_rows(results, ab_full_safety):
         print(f"  {'met ' if ratio <= bound else 'MISS'}  {label:<62}{ratio:>7.2f} (<= {bound:g})")
-    if NOISE in med:
+    if REPEATED in med:
         print(
-            f"  Tail floor here: identical work every step ({med[NOISE]:.0f} us) has p99/median "
-            f"{p99[NOISE] / med[NOISE]:.2f}: the machine's own noise, under every tail ratio."
+            f"  Tail floor here: the core QP's step repeated on identical input every time "
+            f"({med[REPEATED]:.0f} us; its work's own spread {work_tail(results[REPEATED]):.2f}) "
+            f"has p99/median {p99[REPEATED] / med[REPEATED]:.2f}, small fixed work "
+            f"({med[NOISE]:.0f} us) {p99[NOISE] / med[NOISE]:.2f}: the machine's own noise, "
+            "under every tail ratio."
         )
     tails = ", ".join(
         f"{k.removeprefix('QP ')} {work_tail(results[k]):.2f}" for k in med if k.startswith("QP")
@@ -299,6 +348,13 @@ def print_target_spread(runs: list[dict[str, np.ndarray]], ab_full_safety: float
             f"{k} {min(w[k] for w in work):.2f}-{max(w[k] for w in work):.2f}" for k in work[0]
         )
         print(f"  Medians of the work alone, x Drake's, over the runs: {spans}.")
+    if all(REPEATED in results for results in runs):
+        floors = [stats(r[REPEATED])[1] / stats(r[REPEATED])[0] for r in runs]
+        above = sum(f > 2.0 for f in floors)
+        print(
+            f"  Tail floor (the core QP's step repeated on identical input), p99/median over "
+            f"the runs: {min(floors):.2f}-{max(floors):.2f}, above 2 in {above} of {len(runs)}."
+        )
 
 
 # -- scaling: one Panda vs two Pandas side by side (MjSpec) -----------------------------
@@ -537,13 +593,15 @@ def run_bench(args: argparse.Namespace) -> int:
         f"Benchmark: {len(twists)} steps at {RATE:g} Hz (stretch + circle), warm-up {WARMUP}; "
         f"BLAS: {blas}. Metrics counted on both sides of every ratio."
     )
-    panda = bench_controllers(robot, twists, include_reference=not args.quick)
+    cold: dict[str, np.ndarray] = {}
+    panda = bench_controllers(robot, twists, include_reference=not args.quick, cold=cold)
     print_table(
         f"{robot.spec.description} ({robot.n_arm} arm joints, nv {robot.model.nv}): per step "
         "incl. kinematics and metrics; QP rows without a suffix solve the core problem (frame "
         "+ posture + position and velocity limits)",
         panda,
         "DLS (closed form)",
+        cold,
     )
     base = np.median(panda["DLS (closed form)"])
     tick = bench_teleop_tick(robot, twists)

@@ -10,6 +10,10 @@
 - :class:`FixedWork`: no IK at all, the same forward kinematics and small matrix
   products every step: its p99/median is this machine's timing noise (interrupts, the
   other process on a 2-core VM), the floor under every tail ratio.
+- :class:`RepeatedStep`: one of our own steps, from one state on one command, every
+  step: identical work at the size of the QP step (its data and code evict from the
+  caches as the QP's do, which the small fixed work does not), so its p99/median is
+  the machine's noise as the QP step feels it.
 
 Each has ``reset(q)`` and ``step(twist_world, dt)`` like the controllers.
 """
@@ -17,6 +21,7 @@ Each has ``reset(q)`` and ``step(twist_world, dt)`` like the controllers.
 from __future__ import annotations
 
 import logging
+import time
 
 import mink
 import mujoco
@@ -179,3 +184,34 @@ class FixedWork:
         m = self._m
         for _ in range(self.rounds):
             m @ m
+
+
+class RepeatedStep:
+    """One controller step from one state on one command, every time: identical work.
+
+    ``reset(q)`` drives ``ctrl`` from ``q`` through the stream's first ``at`` commands
+    and keeps the configuration it reached; each ``step`` restores it (``ctrl.reset``,
+    untimed) and takes the stream's next step from there. It times itself
+    (``times_itself``: the step alone, not the restore) in ``step_time`` [s].
+    """
+
+    times_itself = True
+
+    def __init__(self, ctrl, twists: list[np.ndarray], dt: float, at: int):
+        self.ctrl, self.robot = ctrl, ctrl.robot
+        self.twists, self.dt, self.at = twists, dt, at
+        self.step_time = 0.0
+
+    def reset(self, q: np.ndarray) -> None:
+        """Reach the state every step starts from."""
+        self.ctrl.reset(q)
+        for twist in self.twists[: self.at]:
+            self.ctrl.step(twist, self.dt)
+        self.q_at = self.ctrl.q.copy()
+
+    def step(self, twist: np.ndarray, dt: float) -> None:
+        """The same step as every time (``twist``, ``dt``: ignored)."""
+        self.ctrl.reset(self.q_at)
+        t0 = time.perf_counter()
+        self.ctrl.step(self.twists[self.at], self.dt)
+        self.step_time = time.perf_counter() - t0

@@ -42,7 +42,7 @@ def test_bad_repeat_is_a_one_line_error(flags, capsys):
 def test_ctrl_c_in_a_repeat_prints_the_spread_of_the_runs_that_finished(monkeypatch, capsys):
     runs = iter([fake_run(100.0), fake_run(120.0), fake_run(110.0)])
 
-    def timed(robot, twists, include_reference):
+    def timed(robot, twists, include_reference, cold=None):
         run = next(runs, None)
         if run is None:  # the fourth run: Ctrl-C
             raise KeyboardInterrupt
@@ -86,3 +86,51 @@ def test_variants_taking_turns_step_exactly_as_they_would_alone(panda):
 
 
 _KINDS = {"core": bench.CORE_PROBLEM, "full": {}}
+
+
+def test_the_first_step_of_each_turn_is_kept_out_of_the_timings(panda, monkeypatch):
+    def numbered(variants, twists, chunks):  # each sample its step's index
+        return {label: np.arange(len(twists), dtype=float) for label in variants}
+
+    monkeypatch.setattr(bench, "time_controllers", numbered)
+    cold = {}
+    times = bench.bench_controllers(panda, [np.zeros(6)] * 60, include_reference=False, cold=cold)
+    starts = [0, 10, 20, 30, 40, 50]  # CHUNKS = 6 turns of 10 steps
+    assert bench.CHUNKS == 6
+    for label, t in times.items():
+        assert t.shape == (bench.ROUNDS, 54) and not set(starts) & set(t[0].tolist())
+        np.testing.assert_array_equal(cold[label], np.tile(starts, (bench.ROUNDS, 1)))
+
+
+def test_the_repeated_reference_takes_one_identical_step_and_times_it_alone(panda):
+    twists = bench.stream(panda)[:40]
+    ref = bench.RepeatedStep(bench.QPController(panda), twists, bench.DT, at=30)
+    ref.reset(panda.q_home)
+    after = []
+    for _ in range(3):
+        ref.step(None, bench.DT)
+        after.append(ref.ctrl.q.copy())
+        assert 0.0 < ref.step_time < 1.0
+    np.testing.assert_array_equal(after[0], after[1])
+    np.testing.assert_array_equal(after[1], after[2])
+    # the state it repeats from is the stream's 30th
+    alone = bench.QPController(panda)
+    alone.reset(panda.q_home)
+    for twist in twists[:30]:
+        alone.step(twist, bench.DT)
+    np.testing.assert_array_equal(ref.q_at, alone.q)
+    assert np.abs(after[0] - ref.q_at).max() > 1e-4  # a step from rest there moves the arm
+
+
+def test_a_variant_that_times_itself_reports_its_own_time(panda):
+    class Timed:
+        times_itself, robot, step_time = True, panda, 0.0
+
+        def reset(self, q):
+            self.step_time = 0.0
+
+        def step(self, twist, dt):
+            self.step_time += 1e-6
+
+    times = bench.time_controllers({"timed": Timed()}, [np.zeros(6)] * (bench.WARMUP + 5), 2)
+    np.testing.assert_allclose(times["timed"][:3], [1.0, 2.0, 3.0])
