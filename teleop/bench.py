@@ -58,6 +58,7 @@ from .bench_refs import (  # noqa: E402
     FixedWork,
     PlainMink,
     RepeatedStep,
+    clock_gaps,
 )
 from .devices import DeviceCommand  # noqa: E402
 from .scenarios import build_scenarios  # noqa: E402
@@ -309,6 +310,12 @@ def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None
             f"({med[NOISE]:.0f} us) {p99[NOISE] / med[NOISE]:.2f}: the machine's own noise, "
             "under every tail ratio."
         )
+    gaps = clock_gaps()
+    print(
+        f"  The machine meanwhile: a spinning clock lost {gaps.lost_ms_per_s:.0f} ms a second, "
+        f"in {gaps.over_10us:.0f} gaps over 10 us a second, {gaps.over_60us:.0f} over 60 us "
+        "(each a preemption: a step it hits runs that much longer, and on emptied caches)."
+    )
     tails = ", ".join(
         f"{k.removeprefix('QP ')} {work_tail(results[k]):.2f}" for k in med if k.startswith("QP")
     )

@@ -10,6 +10,7 @@
 - :class:`FixedWork`: no IK at all, the same forward kinematics and small matrix
   products every step: its p99/median is this machine's timing noise (interrupts, the
   other process on a 2-core VM), the floor under every tail ratio.
+- :func:`clock_gaps`: the machine itself, a spinning clock's gaps (preemptions).
 - :class:`RepeatedStep`: one of our own steps, from one state on one command, every
   step: identical work at the size of the QP step (its data and code evict from the
   caches as the QP's do, which the small fixed work does not), so its p99/median is
@@ -22,6 +23,8 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import mink
 import mujoco
@@ -215,3 +218,38 @@ class RepeatedStep:
         t0 = time.perf_counter()
         self.ctrl.step(self.twists[self.at], self.dt)
         self.step_time = time.perf_counter() - t0
+
+
+@dataclass(frozen=True)
+class ClockGaps:
+    """What a spinning clock saw of the machine: time taken from this process."""
+
+    seconds: float
+    """How long it spun [s]."""
+    over_10us: float
+    """Gaps between two readings longer than 10 us, per second."""
+    over_60us: float
+    """Gaps longer than 60 us (one such on a 68 us step nearly doubles it), per second."""
+    lost_ms_per_s: float
+    """Time in gaps over 10 us [ms per s]."""
+
+
+def clock_gaps(seconds: float = 1.0, clock: Callable[[], float] = time.perf_counter) -> ClockGaps:
+    """Spin on ``clock`` for ``seconds`` [s] and count the gaps between its readings (the
+    process preempted: interrupts, the other tenants of a VM).
+    """
+    gaps = []
+    start = last = clock()
+    while last - start < seconds:
+        now = clock()
+        if now - last > 10e-6:
+            gaps.append(now - last)
+        last = now
+    elapsed = last - start
+    gaps_s = np.array(gaps)
+    return ClockGaps(
+        seconds=elapsed,
+        over_10us=len(gaps) / elapsed,
+        over_60us=float((gaps_s > 60e-6).sum()) / elapsed,
+        lost_ms_per_s=1e3 * float(gaps_s.sum()) / elapsed,
+    )

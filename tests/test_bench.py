@@ -134,3 +134,14 @@ def test_a_variant_that_times_itself_reports_its_own_time(panda):
 
     times = bench.time_controllers({"timed": Timed()}, [np.zeros(6)] * (bench.WARMUP + 5), 2)
     np.testing.assert_allclose(times["timed"][:3], [1.0, 2.0, 3.0])
+
+
+def test_the_spinning_clock_counts_the_gaps_it_was_preempted_for():
+    # readings 1 us apart, with a 20 us and a 100 us gap: over 10 us twice, over 60 us once
+    steps = [1e-6] * 500 + [20e-6] + [1e-6] * 300 + [100e-6] + [1e-6] * 400
+    times = iter(np.cumsum([0.0, *steps]).tolist())
+    gaps = bench.clock_gaps(seconds=1e-3, clock=lambda: next(times))
+    assert gaps.seconds == pytest.approx(1e-3, abs=2e-6)
+    assert gaps.over_10us * gaps.seconds == pytest.approx(2.0)
+    assert gaps.over_60us * gaps.seconds == pytest.approx(1.0)
+    assert gaps.lost_ms_per_s * gaps.seconds == pytest.approx(0.12)  # 120 us lost
