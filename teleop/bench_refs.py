@@ -193,8 +193,8 @@ class RepeatedStep:
     """One controller step from one state on one command, every time: identical work.
 
     ``reset(q)`` drives ``ctrl`` from ``q`` through the stream's first ``at`` commands
-    and keeps the configuration it reached; each ``step`` restores it (``ctrl.reset``,
-    untimed) and takes the stream's next step from there. It times itself
+    and keeps the configuration it reached; each ``step`` restores it, at rest
+    (``ctrl.reset``, untimed), and takes the stream's next command from there. It times itself
     (``times_itself``: the step alone, not the restore) in ``step_time`` [s].
     """
 
