@@ -161,8 +161,9 @@ def test_holding_w_moves_the_tcp_forward_and_release_stops_it(browser, app, tmp_
     a = log.arrays
     w = held_mask(log, "w")
     i0, i1 = np.flatnonzero(w)[[0, -1]]
-    # Held about 2 s of wall time (software-rendering chromium delays key events a bit).
-    assert 1.4 <= a["wall"][i1] - a["wall"][i0] <= 2.4
+    # Held about 2 s of wall time (software-rendering chromium on two busy cores delays
+    # key events: measured up to 0.5 s late, a 2.51 s hold, in a full suite run).
+    assert 1.4 <= a["wall"][i1] - a["wall"][i0] <= 2.8
     dp = a["tcp_pos"][i1] - a["tcp_pos"][i0]
     assert dp[0] > 0.15 and abs(dp[1]) < 0.02 and abs(dp[2]) < 0.02  # +x at 0.15 m/s
     assert stop_delay(log, a["t"][i1]) < 0.3
