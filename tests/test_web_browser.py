@@ -243,11 +243,14 @@ def test_a_stalled_control_socket_brakes_within_the_timeout(app):
             time.sleep(0.05)
         t_silent = time.monotonic()
         time.sleep(1.5)  # stalled: open, silent
+        t_quit = time.monotonic()
         ws.send(json.dumps({"type": "action", "seq": 100, "name": "quit"}))
     _, _, log = web.finish()
     a = log.arrays
     wall0 = log.meta["wall0_monotonic"]
-    fresh = a["fresh"] > 0.5
+    # The quit ends the stall: the tick that takes it sees a live page still holding W
+    # (that client never released it), so only the ticks before it count.
+    fresh = (a["fresh"] > 0.5) & (wall0 + a["wall"] < t_quit)
     last_fresh_w = np.flatnonzero(fresh & held_mask(log, "w"))[-1]
     assert abs((wall0 + a["wall"][last_fresh_w]) - t_silent) < 0.3
     assert stop_delay(log, a["t"][last_fresh_w]) < 0.15 + 0.1 + STOP_WITHIN
