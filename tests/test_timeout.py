@@ -32,6 +32,27 @@ def test_stall_repeats_the_command_then_decelerates_and_resumes(panda):
     assert r.status is Status.TRACKING and np.abs(r.qdot).max() > 0
 
 
+def test_an_idle_arm_holds_its_pose_through_command_lapses(panda):
+    """A flaky link (0.2 s lapses every 0.7 s) must not move an idle arm: the posture
+    task holds the TCP off its target, and a hold that re-anchored the target there moved
+    the arm on every resume (0.8 mm after one lapse, 60 mm after 100)."""
+    ctrl = QPController(panda)
+    for _ in range(120):
+        ctrl.step(np.array([0.15, 0, 0, 0, 0, 0]), DT)
+    for _ in range(240):  # released: at rest after 4 s
+        ctrl.step(np.zeros(6), DT)
+    p_rest = ctrl.tcp_pose_arrays()[0].copy()
+    assert np.linalg.norm(ctrl.target.p - p_rest) > 5e-4  # the posture task's offset
+    statuses = set()
+    for _ in range(10):
+        for _ in range(12):
+            statuses.add(ctrl.step(None, DT).status)
+        for _ in range(30):
+            ctrl.step(np.zeros(6), DT)
+    assert Status.COMMAND_TIMEOUT in statuses
+    assert np.linalg.norm(ctrl.tcp_pose_arrays()[0] - p_rest) < 1e-6
+
+
 def test_dls_times_out_too(panda):
     ctrl = DLSController(panda)
     ctrl.step(np.array([0.1, 0, 0, 0, 0, 0]), DT)
