@@ -126,6 +126,16 @@ def test_keys_move_the_arm_and_esc_writes_everything(xdisplay, tmp_path):
     assert 45.0 < rate < 63.0, f"loop ran at {rate:.1f} Hz"
 
 
+HOLD_SIM_TIME = 0.15
+"""franky-sim's time [s] W is held for (at least 1 s, at most 5 s of wall time)."""
+
+
+def _sim_time(sim) -> float:
+    """franky-sim's simulated time [s] at its last tick (0 before the first)."""
+    sim_time = sim.recording.arrays()[1]
+    return float(sim_time[-1]) if len(sim_time) else 0.0
+
+
 def test_keys_fly_franky_sim_and_esc_brings_the_arm_to_rest(xdisplay, tmp_path):
     """The keyboard in the viewer flying the FR3 on franky-sim: W moves the arm along x,
     Esc ends the session with the stop motion joined (the arm at rest when it exits)."""
@@ -133,8 +143,12 @@ def test_keys_fly_franky_sim_and_esc_brings_the_arm_to_rest(xdisplay, tmp_path):
         time.sleep(0.2)
         app = App(xdisplay, tmp_path, "--robot", "fr3", "--plant", "franky", "--host",
                   "127.0.0.17", "--no-realtime")  # fmt: skip
+        sim_t0 = _sim_time(sim)
         app.xdo("keydown", "w")
         time.sleep(1.0)
+        deadline = time.monotonic() + 4.0
+        while _sim_time(sim) - sim_t0 < HOLD_SIM_TIME and time.monotonic() < deadline:
+            time.sleep(0.1)  # a loaded machine slows franky-sim: hold W for its time
         app.xdo("key", "Escape")  # with W still held: the arm is moving
         code, out, err = app.finish()
         exited = time.monotonic()
@@ -145,8 +159,8 @@ def test_keys_fly_franky_sim_and_esc_brings_the_arm_to_rest(xdisplay, tmp_path):
     assert log.meta["plant"] == "franky"
     moved = log.arrays["tcp_pos"][-1] - log.arrays["tcp_pos"][0]
     # W: +x. franky-sim beside the software-GL viewer runs at ~1/4 of real time, and the
-    # loop plans on its clock: 2.7 cm measured for 1 s of wall time alone, 8 mm with a
-    # soak running on the other core.
+    # loop plans on its clock: 10-15 mm measured for 1 s of wall time alone, 1.5 mm with a
+    # soak and the test suite beside it (hence W held for HOLD_SIM_TIME of its time).
     assert moved[0] > 0.004 and abs(moved[1]) < 0.3 * moved[0], moved
     assert np.abs(dq).max() > 0.05  # franky-sim's arm moved
     # At rest when the process exited (joint 7 rings in franky-sim's servo).
