@@ -42,8 +42,8 @@ _STATUS_PRIORITY = (
 _RANK = {s: i for i, s in enumerate(_STATUS_PRIORITY)}
 
 REST_SPEED = 1e-3
-"""Joint speed [rad/s] below which a hold finds the arm at rest and leaves its target
-where it is (about 1 mm/s at the Panda's TCP)."""
+"""Joint speed [rad/s] below which the arm counts as at rest (about 1 mm/s at the
+Panda's TCP)."""
 
 
 @dataclass(slots=True)
@@ -83,7 +83,8 @@ class Controller(abc.ABC):
     - ``twist_world=None`` means no fresh command this step: the last command is
       repeated for up to ``command_timeout`` [s], then the target stops at the TCP and
       the arm decelerates to rest (status ``COMMAND_TIMEOUT``) until a command comes.
-      An arm already at rest keeps its target: it sits where that target holds it.
+      An arm at rest clear of every limit keeps its target: it sits where that target
+      holds it.
     - A twist of the wrong shape raises ``InvalidCommandError`` (a programming error).
     - A twist with NaN/inf, or a ``dt`` that is NaN/inf or <= 0, is refused: a safe
       hold (status ``INVALID_COMMAND``), braking within the acceleration limits where
@@ -228,6 +229,12 @@ class Controller(abc.ABC):
 
     def _after_step(self, qdot: np.ndarray) -> None:
         """Hook: the joint velocity (nv,) just applied [rad/s]."""
+
+    def _rests_off_its_target(self) -> bool:
+        """Hook: whether the arm rests where its tasks balance, off its target (a hold then
+        keeps the target). False by default: the DLS step converges onto its target.
+        """
+        return False
 
     def _clear_of_collisions(self, dq_arm: np.ndarray, dt: float) -> np.ndarray:
         """Hook: an arm displacement [rad] planned outside the QP (a brake, a move home),
@@ -412,23 +419,19 @@ class Controller(abc.ABC):
         metrics: JacobianMetrics | None = None,
         move: bool = True,
     ) -> StepResult:
-        """A safe hold: the fallback displacement, the target re-anchored to the TCP if the
-        arm moved (no jump on resume).
-
-        An arm at rest (joints below ``REST_SPEED``) keeps its target: the posture task
-        holds the TCP up to millimetres off it, and re-anchoring the target there shifted
-        that balance, so the arm moved on every resume (measured on the Panda, idle, a
-        command lapsing for 0.2 s every 0.7 s: 60 mm toward home over 100 lapses).
+        """A safe hold: the fallback displacement, the target re-anchored to the TCP (no
+        jump on resume), unless the arm rests off its target only by its tasks' balance
+        (:meth:`_rests_off_its_target`).
         """
         if metrics is None:
             metrics = jacobian_metrics(self._step_jacobian()[0])
-        at_rest = float(np.abs(self._qdot_prev).max(initial=0.0)) <= REST_SPEED
+        keep_target = self._rests_off_its_target()
         qdot = np.zeros(self.robot.model.nv)
         if move:
             dq = self._fallback_dq(dt)
             qdot = dq / dt
             self.configuration.integrate_inplace(qdot, dt)
-        if not at_rest:
+        if not keep_target:
             self.target.reset_to(*self.tcp_pose_arrays())
         self._twist_ramped = np.zeros(6)  # a hold brakes: the command ramps up again after
         return self._result(qdot, [status], metrics, twist, clipped, t0)

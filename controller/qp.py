@@ -28,6 +28,7 @@ that grows only while the target is far (it vanishes in ordinary tracking, where
 from __future__ import annotations
 
 import contextlib
+import math
 from dataclasses import dataclass
 
 import mink
@@ -41,7 +42,7 @@ from tasks.posture import make_posture_task
 from tasks.twist_target import Leash
 
 from .arm_qp import ArmQP, ArmQPBuilder
-from .base import Controller, SolveOutput
+from .base import REST_SPEED, Controller, SolveOutput
 from .exceptions import InvalidParameterError
 from .params import build_params
 from .qp_backends import make_backend, solve_soft_rows
@@ -234,6 +235,27 @@ class QPController(Controller):
     def _after_step(self, qdot: np.ndarray) -> None:
         if self.acceleration_limit is not None:
             self.acceleration_limit.set_previous_velocity(qdot[self._arm], self._last_dt)
+
+    def _rests_off_its_target(self) -> bool:
+        """At rest (joints below ``REST_SPEED``) clear of every limit (no collision pair in
+        range, no joint within ``limit_tolerance`` of its limit, no singularity slowdown):
+        only the posture task holds the TCP off its target, by up to millimetres, and
+        re-anchoring the target there shifted that balance, so the arm moved on every
+        resume (measured on the Panda, idle, a command lapsing for 0.2 s every 0.7 s:
+        60 mm toward home over 100 lapses). Where a limit holds the arm, its backlog is
+        dropped as before (30-minute UR5e soaks keeping it there too: closest pairs under
+        3 mm in 5 of 14 runs against 1 of 14, margin relaxations 360 -> 860).
+        """
+        if self.posture_task is None:  # a free arm rests on its target
+            return False
+        if float(np.abs(self._qdot_prev).max()) > REST_SPEED or self._sing_scale < 1.0:
+            return False
+        if self._collision_distance()[0] < math.inf:
+            return False
+        q_arm = self.configuration.data.qpos[self._qsel]
+        robot = self.robot
+        margin = min(np.minimum(q_arm - robot.q_min, robot.q_max - q_arm).tolist())
+        return margin >= self.limit_tolerance
 
     def _stopping_displacement(self, dt: float) -> np.ndarray:
         """Braking distance at the acceleration limits, plus one step of latency [rad]."""
