@@ -3,6 +3,7 @@
 import numpy as np
 
 from controller import DLSController, QPController, Status
+from controller.base import REST_SPEED
 from teleop.devices import command_from_keys
 from teleop.session import Session
 
@@ -51,6 +52,24 @@ def test_an_idle_arm_holds_its_pose_through_command_lapses(panda):
             ctrl.step(np.zeros(6), DT)
     assert Status.COMMAND_TIMEOUT in statuses
     assert np.linalg.norm(ctrl.tcp_pose_arrays()[0] - p_rest) < 1e-6
+
+
+def test_a_hold_drops_the_backlog_of_an_arm_a_limit_holds(panda):
+    """At rest against the floor margin with the command's backlog inside it: a lapse
+    drops the backlog as a moving arm's (the UR5e's soaks came closer when it stayed)."""
+    ctrl = QPController(panda)
+    for _ in range(300):  # down into the floor margin
+        ctrl.step(np.array([0, 0, -0.15, 0, 0, 0]), DT)
+    for _ in range(120):  # released, pressed against it
+        ctrl.step(np.zeros(6), DT)
+    p_tcp = ctrl.tcp_pose_arrays()[0]
+    assert np.abs(ctrl.qdot_arm).max() < REST_SPEED
+    assert ctrl.collision_limits[0].min_distance < 0.03  # the floor pair in range
+    assert np.linalg.norm(ctrl.target.p - p_tcp) > 5e-3
+    for _ in range(12):
+        r = ctrl.step(None, DT)
+    assert r.status is Status.COMMAND_TIMEOUT
+    assert np.linalg.norm(ctrl.target.p - ctrl.tcp_pose_arrays()[0]) < 1e-12
 
 
 def test_dls_times_out_too(panda):
