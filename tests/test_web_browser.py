@@ -89,6 +89,7 @@ def browser():
 def app(tmp_path, browser):
     apps = []
     PAGE_ERRORS.clear()
+    PAGE_CONSOLE.clear()
 
     def start(*args):
         apps.append(WebApp(tmp_path, *args))
@@ -106,6 +107,8 @@ def app(tmp_path, browser):
 
 PAGE_ERRORS: list[str] = []
 """Uncaught errors in any test page's scripts (asserted empty after each test)."""
+PAGE_CONSOLE: list[str] = []
+"""The test pages' console messages (shown when a check on the page fails)."""
 SMALL = {"width": 640, "height": 400}
 """Viewport of the pages not screenshotted (software WebGL costs CPU per pixel)."""
 LARGE = {"width": 1280, "height": 800}
@@ -114,6 +117,7 @@ LARGE = {"width": 1280, "height": 800}
 def open_page(browser, url, role="control", viewport=SMALL):
     page = browser.new_page(viewport=viewport)
     page.on("pageerror", lambda exc: PAGE_ERRORS.append(str(exc)))
+    page.on("console", lambda msg: PAGE_CONSOLE.append(f"{msg.type}: {msg.text}"))
     page.goto(url)
     page.wait_for_selector(f"#teleop-role[data-role={role}]", timeout=30_000)
     return page
@@ -159,6 +163,10 @@ def test_holding_w_moves_the_tcp_forward_and_release_stops_it(browser, app, tmp_
     page.keyboard.up("w")
     time.sleep(1.0)
     after = screenshot(page, tmp_path / "page.png")
+    for _ in range(3):  # a frame may still be on its way (measured once in CI: none moved)
+        if scene_change(before, after) > 500:
+            break
+        after = screenshot(page, tmp_path / "page.png")
     page.click("button[data-action=quit]")
     code, out, log = web.finish()
     assert code == 0 and "Session ended: quit (page)" in out
@@ -186,12 +194,17 @@ def dark_pixels(png: bytes) -> int:
     return int((gray(png)[150:700, 320:940] < 90).sum())
 
 
+def scene_change(before: bytes, after: bytes) -> int:
+    """Pixels of the scene (as in ``dark_pixels``) that changed markedly between two shots."""
+    a, b = gray(before), gray(after)
+    return int((np.abs(a[150:700, 320:940] - b[150:700, 320:940]) > 40).sum())
+
+
 def assert_arm_drawn_and_moved(before: bytes, after: bytes) -> None:
     """Both screenshots show the arm, it moved between them, the camera did not."""
     assert dark_pixels(before) > 300 and dark_pixels(after) > 300, "the arm is not drawn"
+    assert scene_change(before, after) > 500, f"the arm did not move on the page: {PAGE_CONSOLE}"
     a, b = gray(before), gray(after)
-    scene_a, scene_b = a[150:700, 320:940], b[150:700, 320:940]
-    assert (np.abs(scene_a - scene_b) > 40).sum() > 500, "the arm did not move on the page"
     corner_a, corner_b = a[700:790, 1000:1270], b[700:790, 1000:1270]
     assert np.abs(corner_a - corner_b).mean() < 2.0, "the camera moved (W reached viser)"
 
