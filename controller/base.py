@@ -230,6 +230,11 @@ class Controller(abc.ABC):
     def _after_step(self, qdot: np.ndarray) -> None:
         """Hook: the joint velocity (nv,) just applied [rad/s]."""
 
+    def _joint_margins(self, q: np.ndarray) -> np.ndarray:
+        """Each arm joint's distance to its nearer position limit [rad] at ``q`` (nq,)."""
+        q_arm = q[self._qsel]
+        return np.minimum(q_arm - self.robot.q_min, self.robot.q_max - q_arm)
+
     def _rests_off_its_target(self) -> bool:
         """Hook: whether the arm rests where its tasks balance, off its target (a hold then
         keeps the target). False by default: the DLS step converges onto its target.
@@ -490,8 +495,7 @@ class Controller(abc.ABC):
         self._qdot_prev = qdot_arm.copy()
         self._after_step(qdot)
         q = self.configuration.data.qpos.copy()
-        q_arm = q[self._qsel]
-        margins = np.minimum(q_arm - robot.q_min, robot.q_max - q_arm)
+        margins = self._joint_margins(q)
         min_margin = min(margins.tolist())  # seven floats: plain Python is fastest
         limited: tuple[str, ...] = ()
         if min_margin < self.limit_tolerance:

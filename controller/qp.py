@@ -252,10 +252,9 @@ class QPController(Controller):
             return False
         if self._collision_distance()[0] < math.inf:
             return False
-        q_arm = self.configuration.data.qpos[self._qsel]
-        robot = self.robot
-        margin = min(np.minimum(q_arm - robot.q_min, robot.q_max - q_arm).tolist())
-        return margin >= self.limit_tolerance
+        return min(self._joint_margins(self.configuration.data.qpos).tolist()) >= (
+            self.limit_tolerance
+        )
 
     def _stopping_displacement(self, dt: float) -> np.ndarray:
         """Braking distance at the acceleration limits, plus one step of latency [rad]."""

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from controller.registry import ROBOTS
-from teleop.devices.pick_demo import finger_yaw_error, grasp_rotation_error
+from teleop.devices.pick_demo import grasp_rotation_error
 from teleop.session_log import load_log
 
 
@@ -40,7 +40,8 @@ def test_the_grasp_turn_points_the_gripper_down_onto_a_cube_face(robot, cube_yaw
         np.testing.assert_allclose(R_goal @ gripper.approach_axis, [0, 0, -1], atol=1e-9)
         finger = R_goal @ gripper.finger_axis
         assert abs(finger[2]) < 1e-9
-        assert abs(finger_yaw_error(R_goal, cube_yaw, gripper.finger_axis)) < 1e-9  # on a face
+        off_face = (np.arctan2(finger[1], finger[0]) - cube_yaw) % (np.pi / 2)
+        assert min(off_face, np.pi / 2 - off_face) < 1e-9  # on a face (every 90 deg)
 
 
 def test_a_gripper_already_in_its_grasp_needs_no_turn():

@@ -50,13 +50,6 @@ def _finger_angle(R_world_tcp: np.ndarray, finger_axis) -> float:
     return float(np.arctan2(finger[1], finger[0]))
 
 
-def finger_yaw_error(R_world_tcp: np.ndarray, cube_yaw: float, finger_axis) -> float:
-    """Yaw [rad] that turns the finger axis (TCP frame) onto the nearest cube face
-    normal (the cube is symmetric every 90 deg).
-    """
-    return _to_nearest_face(_finger_angle(R_world_tcp, finger_axis), cube_yaw)
-
-
 def _to_nearest_face(angle: float, cube_yaw: float) -> float:
     """Turn [rad] from heading ``angle`` to the nearest of the cube's four face normals."""
     return float((cube_yaw - angle + np.pi / 4) % (np.pi / 2) - np.pi / 4)
