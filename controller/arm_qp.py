@@ -39,6 +39,34 @@ class ArmQP:
     h: np.ndarray | None = None
 
 
+IMPLIED_TOLERANCE = 1e-9
+"""A row is dropped as implied only if no point of the box comes within this of its
+bound [m or rad, the row's units]: rounding in the test cannot make a binding row look
+implied."""
+
+
+def without_implied_rows(qp: ArmQP) -> ArmQP:
+    """The same QP without the rows ``G_i x <= h_i`` that its bounds already imply.
+
+    Over the box ``lb <= x <= ub`` the largest ``G_i x`` is ``G_i c + |G_i| r`` (centre
+    ``c``, half-widths ``r``); where even that is below ``h_i`` the row can never bind,
+    and dropping it changes neither the feasible set nor the minimiser (a standard
+    presolve step). Collision rows in the detection range are mostly of this kind: on
+    the bench stream every one was (the acceleration box is the tighter limit far from a
+    contact). ``qp`` itself is not changed; a QP with no rows left has ``G = h = None``.
+    """
+    if qp.G is None:
+        return qp
+    centre = 0.5 * (qp.lb + qp.ub)
+    half = 0.5 * (qp.ub - qp.lb)
+    keep = qp.G @ centre + np.abs(qp.G) @ half > qp.h - IMPLIED_TOLERANCE
+    if keep.all():
+        return qp
+    if not keep.any():
+        return ArmQP(qp.H, qp.c, qp.lb, qp.ub)
+    return ArmQP(qp.H, qp.c, qp.lb, qp.ub, qp.G[keep], qp.h[keep])
+
+
 class ArmQPBuilder:
     """Assemble :class:`ArmQP` each step from mink tasks and limits."""
 

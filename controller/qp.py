@@ -41,7 +41,7 @@ from tasks.limits import make_joint_limits
 from tasks.posture import make_posture_task
 from tasks.twist_target import Leash
 
-from .arm_qp import ArmQP, ArmQPBuilder
+from .arm_qp import ArmQP, ArmQPBuilder, without_implied_rows
 from .base import REST_SPEED, Controller, SolveOutput
 from .exceptions import InvalidParameterError
 from .params import build_params
@@ -342,7 +342,10 @@ class QPController(Controller):
         return np.minimum(np.maximum(x, qp.lb), qp.ub)
 
     def _solve_qp(self, qp: ArmQP) -> np.ndarray | None:
-        """The chosen backend, then DAQP where it fails (e.g. OSQP at max_iter)."""
+        """The chosen backend, then DAQP where it fails (e.g. OSQP at max_iter); without the
+        rows the QP's own bounds imply (the same minimiser, a smaller problem).
+        """
+        qp = without_implied_rows(qp)
         x = self.backend.solve(qp)
         if x is None and self.fallback_backend is not None:
             x = self.fallback_backend.solve(qp)
