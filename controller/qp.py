@@ -28,6 +28,7 @@ that grows only while the target is far (it vanishes in ordinary tracking, where
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 from dataclasses import dataclass
 
@@ -283,11 +284,16 @@ class QPController(Controller):
         """
         dq = np.zeros(self.robot.model.nv)
         if self.acceleration_limit is not None:
-            lb, ub = self.builder.hard_bounds(self.configuration, dt)
-            v = brake(self._qdot_prev, self.robot.a_max, dt)
-            dq_brake = np.clip(v * dt, np.minimum(lb, 0.0), np.maximum(ub, 0.0))
-            dq[self._arm] = self._clear_of_collisions(dq_brake, dt)
+            dq[self._arm] = self._clear_of_collisions(self._brake_displacement(dt), dt)
         return dq
+
+    def _brake_displacement(self, dt: float) -> np.ndarray:
+        """Arm displacement [rad] of one step braking every joint at its ``a_max``, inside
+        the position and velocity box.
+        """
+        lb, ub = self.builder.hard_bounds(self.configuration, dt)
+        v = brake(self._qdot_prev, self.robot.a_max, dt)
+        return np.clip(v * dt, np.minimum(lb, 0.0), np.maximum(ub, 0.0))
 
     @contextlib.contextmanager
     def _collision_rule(self, recover: bool = True, slack_fraction: float | None = None):
@@ -421,17 +427,22 @@ class QPController(Controller):
             self.recovery_drops += x is not None
         if x is None and qp.G is not None and self.acceleration_limit is not None:
             # Collision rows and the acceleration box can conflict (a joint moving fast
-            # toward a contact cannot both keep its margin and stay within a_max). The
-            # minimum distances are margins, not contacts: first let the approach eat
-            # into the margin (up to 90 % of it), keeping the acceleration limit; then
-            # brake as hard as the acceleration box allows, approaching as little as it
-            # can (the rows soft). An arm cannot exceed a_max, so a command beyond it
-            # would not stop it either. Only if that fails, widen the box.
-            x = self._solve_with_margin_slack(dt)
+            # toward a contact cannot both keep its margin and stay within a_max): the
+            # braking plan has failed, so from here the step brakes and no longer tracks
+            # the command (tracking a push into a pinch between the UR5e's floor and its
+            # own upper arm used up both margins and ended 0.15 mm in contact in a soak).
+            # The minimum distances are margins, not contacts: first the displacement
+            # nearest to braking every joint at a_max that keeps the rows with part of
+            # each margin (up to 90 %); then the one that breaks the rows least within
+            # the acceleration box (the rows soft). An arm cannot exceed a_max, so a
+            # command beyond it would not stop it either. Only if that fails, widen the
+            # box (tracking again).
+            braking = functools.partial(self._nearest_qp, self._brake_displacement(dt), dt)
+            x = self._solve_with_margin_slack(dt, braking)
             if x is not None:
                 self.margin_relaxations += 1
             else:
-                x = self._solve_soft_rows(dt)
+                x = self._solve_soft_rows(dt, braking)
                 self.soft_row_solves += x is not None
             if x is None:
                 x = self._solve_relaxed(qp, dt)

@@ -5,6 +5,7 @@ import qpsolvers
 
 from controller import DLSController, InvalidParameterError, QPController, Status
 from controller.qp_backends import DaqpBackend, OsqpBackend, QPBackend
+from tasks.acceleration_limit import brake
 from teleop.bench import stream
 
 DT = 1 / 60
@@ -217,6 +218,45 @@ def test_soft_rows_keep_the_box_and_break_the_rows_least():
     np.testing.assert_allclose(x, [1.0, 0.0], atol=1e-9)
     qp.h = np.array([-0.5, 0.5])  # feasible: the rows hold (to DAQP's soft weight, 1e-6)
     np.testing.assert_allclose(solve_soft_rows(qp), [0.5, 0.0], atol=1e-6)
+
+
+class _FailsTheFirstSolves(DaqpBackend):
+    """Stands in for collision rows that conflict with the acceleration box until a margin
+    is slackened: the step's first ``n`` QPs with rows fail (its own, then the one
+    without recovery), the next (the first margin slack) is solved.
+    """
+
+    def __init__(self, n: int):
+        self.remaining = n
+
+    def _solve(self, qp):
+        if qp.G is not None and self.remaining > 0:
+            self.remaining -= 1
+            return None
+        return super()._solve(qp)
+
+
+def test_a_conflict_brakes_instead_of_tracking_the_command(panda):
+    """Where the rows and the acceleration box conflict, the braking plan has failed: the
+    step that eats into the margins is the one nearest to braking every joint at a_max,
+    whatever the command asks (tracking a push into a pinch between the UR5e's floor
+    and its own upper arm used up both margins and ended in contact in a soak).
+    """
+    ctrl = QPController(panda)
+    for _ in range(100):  # toward the floor, the floor's rows in range
+        ctrl.step(np.array([0, 0, -0.25, 0, 0, 0]), DT)
+    assert any(lim.active_pairs.size for lim in ctrl.collision_limits)
+    prev = ctrl.qdot_arm.copy()
+    assert np.linalg.norm(prev) > 0.1  # still moving
+    ctrl.backend = _FailsTheFirstSolves(2)
+    ctrl.fallback_backend = None
+    r = ctrl.step(np.array([0.3, 0.2, 0, 0, 0, 0.5]), DT)  # a new command, sideways
+    assert ctrl.margin_relaxations == 1
+    qdot = r.qdot[panda.dof_idx]
+    # The nearest step to the brake that keeps the rows: within 0.1 rad/s of it on every
+    # joint (tracking the new command: 0.38 rad/s off), and slower than before.
+    assert np.abs(qdot - brake(prev, panda.a_max, DT)).max() < 0.1
+    assert np.linalg.norm(qdot) < np.linalg.norm(prev)
 
 
 def test_a_conflict_no_margin_resolves_brakes_within_a_max(panda):
