@@ -30,6 +30,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mink
@@ -338,10 +339,10 @@ class QPController(Controller):
             return dq_arm
         x = self._solve_qp(qp)
         if x is None:
-            x = self._solve_with_margin_slack(dt, lambda: self._nearest_qp(dq_arm, dt))
+            x = self._solve_with_margin_slack(functools.partial(self._nearest_qp, dq_arm, dt))
         if x is None:  # no bend keeps every row within the acceleration limits: the one
             # that breaks them least
-            x = self._solve_soft_rows(dt, lambda: self._nearest_qp(dq_arm, dt))
+            x = self._solve_soft_rows(functools.partial(self._nearest_qp, dq_arm, dt))
         if x is None:
             return dq_arm
         self.collision_bends += 1
@@ -358,10 +359,12 @@ class QPController(Controller):
             self.fallback_solves += x is not None
         return x
 
-    def _solve_soft_rows(self, dt: float, build=None) -> np.ndarray | None:
-        """The collision rows soft at 90 % of each margin, the acceleration box hard."""
+    def _solve_soft_rows(self, build: Callable[[], ArmQP]) -> np.ndarray | None:
+        """The collision rows of ``build()``'s QP soft at 90 % of each margin, the
+        acceleration box hard.
+        """
         with self._collision_rule(recover=False, slack_fraction=0.9):
-            relaxed = (build or self._build_step_qp(dt))()
+            relaxed = build()
         return solve_soft_rows(relaxed)
 
     def _solve_without_recovery(self, dt: float) -> np.ndarray | None:
@@ -372,16 +375,11 @@ class QPController(Controller):
             relaxed = self.builder.build(self.configuration, dt)
         return self._solve_qp(relaxed)
 
-    def _build_step_qp(self, dt: float):
-        """A callable building the step's QP (what the relaxations rebuild by default)."""
-        return lambda: self.builder.build(self.configuration, dt)
-
-    def _solve_with_margin_slack(self, dt: float, build=None) -> np.ndarray | None:
-        """Solve letting the approach use 1, 2, 4, ... mm of the collision margins
-        (at most 90 % of them: the arm stays clear of contact), with mink's rule inside
-        them; ``build()`` makes the QP (default: this step's).
+    def _solve_with_margin_slack(self, build: Callable[[], ArmQP]) -> np.ndarray | None:
+        """Solve ``build()``'s QP letting the approach use 1, 2, 4, ... mm of the collision
+        margins (at most 90 % of them: the arm stays clear of contact), with mink's rule
+        inside them.
         """
-        build = build or self._build_step_qp(dt)
         largest = 0.9 * max(lim.minimum_distance_from_collisions for lim in self.collision_limits)
         slack = 0.001
         while True:
@@ -438,11 +436,11 @@ class QPController(Controller):
             # command beyond it would not stop it either. Only if that fails, widen the
             # box (tracking again).
             braking = functools.partial(self._nearest_qp, self._brake_displacement(dt), dt)
-            x = self._solve_with_margin_slack(dt, braking)
+            x = self._solve_with_margin_slack(braking)
             if x is not None:
                 self.margin_relaxations += 1
             else:
-                x = self._solve_soft_rows(dt, braking)
+                x = self._solve_soft_rows(braking)
                 self.soft_row_solves += x is not None
             if x is None:
                 x = self._solve_relaxed(qp, dt)
