@@ -2,9 +2,11 @@ import mink
 import numpy as np
 import pytest
 import qpsolvers
+from mink import SE3, SO3
 
 from controller import DLSController, InvalidParameterError, QPController, Status
-from controller.qp_backends import DaqpBackend, OsqpBackend, QPBackend
+from controller.arm_qp import ArmQP
+from controller.qp_backends import DaqpBackend, OsqpBackend, QPBackend, solve_soft_rows
 from tasks.acceleration_limit import brake
 from teleop.bench import stream
 
@@ -12,8 +14,6 @@ DT = 1 / 60
 
 
 def _offset_target(ctrl, dp, dw):
-    from mink import SE3, SO3
-
     T = ctrl.T_world_tcp
     return SE3.from_rotation_and_translation(
         SO3.exp(np.asarray(dw)) @ T.rotation(), T.translation() + np.asarray(dp)
@@ -207,9 +207,6 @@ def test_osqp_is_set_up_for_every_row_count_before_the_first_step(panda):
 
 def test_soft_rows_keep_the_box_and_break_the_rows_least():
     """Bounds hard, rows soft: x0 >= 2 cannot hold inside |x| <= 1, so x0 = 1."""
-    from controller.arm_qp import ArmQP
-    from controller.qp_backends import solve_soft_rows
-
     qp = ArmQP(
         H=np.eye(2), c=np.zeros(2), lb=-np.ones(2), ub=np.ones(2),
         G=np.array([[-1.0, 0.0], [0.0, 1.0]]), h=np.array([-2.0, 0.5]),
@@ -262,7 +259,6 @@ def test_a_conflict_brakes_instead_of_tracking_the_command(panda):
 def test_a_conflict_no_margin_resolves_brakes_within_a_max(panda):
     """When no margin slack makes the rows fit the acceleration box, the step brakes at
     the acceleration limits with the rows soft, instead of widening the box."""
-    from controller.qp_backends import DaqpBackend
 
     class RowsNeverFit(DaqpBackend):  # stands in for rows that no slack can reconcile
         def _solve(self, qp):
