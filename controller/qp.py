@@ -246,7 +246,9 @@ class QPController(Controller):
         resume (measured on the Panda, idle, a command lapsing for 0.2 s every 0.7 s:
         60 mm toward home over 100 lapses). Where a limit holds the arm, its backlog is
         dropped as before (30-minute UR5e soaks keeping it there too: closest pairs under
-        3 mm in 5 of 14 runs against 1 of 14, margin relaxations 360 -> 860).
+        3 mm in 5 of 14 runs against 1 of 14, margin relaxations 360 -> 860; the same
+        signature as the pinch a conflict met while it still tracked the push, since
+        fixed, so worth measuring again).
         """
         if self.posture_task is None:  # a free arm rests on its target
             return False
