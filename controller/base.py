@@ -12,6 +12,7 @@ import numpy as np
 from mink import SE3
 
 from tasks.acceleration_limit import braking_speed
+from tasks.coast import CoastStop
 from tasks.collision import NEAR_COLLISION_SPEEDS, NEAR_DISTANCE, SPEED_CAP_DISTANCE
 from tasks.rotations import mat_to_quat, quat_angle
 from tasks.twist_target import Leash, TwistTarget
@@ -133,6 +134,8 @@ class Controller(abc.ABC):
         self._scratch = None
         self._quat_tcp = np.empty(4)
         """Scratch: the TCP orientation at the end of a step (for its error metric)."""
+        self._coast = CoastStop()
+        """On release, the arm rests where its braking coast ends (:mod:`tasks.coast`)."""
         self.reset(robot.q_home)
 
     # -- state ---------------------------------------------------------------------
@@ -174,6 +177,7 @@ class Controller(abc.ABC):
         self._twist_ramped = np.zeros(6)
         self._last_dt: float | None = None
         self._sing_scale = 1.0
+        self._coast.reset()
         self._on_reset()
 
     def _configuration_arg(self, q, what: str) -> np.ndarray:
@@ -241,6 +245,13 @@ class Controller(abc.ABC):
         """
         return False
 
+    def _coast_time(self) -> float:
+        """Hook: the longest the arm can take to brake to rest from now [s] (how long a
+        release waits for the stop, :mod:`tasks.coast`). 0 by default: the DLS step lands on
+        its target, so nothing coasts past it.
+        """
+        return 0.0
+
     def _clear_of_collisions(self, dq_arm: np.ndarray, dt: float) -> np.ndarray:
         """Hook: an arm displacement [rad] planned outside the QP (a brake, a move home),
         bent where needed to keep clear of collisions (unchanged by default).
@@ -303,6 +314,7 @@ class Controller(abc.ABC):
         twist, clipped = clip_twist(twist, *self._speed_limits())
         if twist_world is not None:
             self._last_twist = twist
+        self._coast.command(twist, self._coast_time)
         if self._a_cartesian_max is not None:
             twist = self._ramp(twist, dt)
         jac, R_world_jac = self._step_jacobian()
@@ -339,6 +351,7 @@ class Controller(abc.ABC):
                 # almost no TCP cost, and with no posture task (6 joints) nothing else would
                 # stop them (measured on the UR5e: the elbow coasted through 0 at 0.6 rad/s).
                 return self._hold(Status.HALTED_AT_SINGULARITY, dt, twist, clipped, t0, metrics)
+        self._coast.watch(self.target, p_tcp, quat_tcp, dt)
         self.target.advance_to(twist, dt, p_tcp, quat_tcp)
         try:
             out = self._solve(jac, p_tcp, quat_tcp, dt)
@@ -438,6 +451,7 @@ class Controller(abc.ABC):
             self.configuration.integrate_inplace(qdot, dt)
         if not keep_target:
             self.target.reset_to(*self.tcp_pose_arrays())
+        self._coast.reset()  # a hold brakes on its own; the next command starts afresh
         self._twist_ramped = np.zeros(6)  # a hold brakes: the command ramps up again after
         return self._result(qdot, [status], metrics, twist, clipped, t0)
 
@@ -475,6 +489,7 @@ class Controller(abc.ABC):
         q[robot.qpos_idx] += dq_arm
         self.configuration.update(q)
         self.target.reset_to(*self.tcp_pose_arrays())
+        self._coast.reset()
         qdot = np.zeros(robot.model.nv)
         qdot[self._arm] = dq_arm / dt
         return self._result(

@@ -83,6 +83,10 @@ class QPParams:
             raise InvalidParameterError("QP position_gain must be in (0, 1]")
 
 
+COAST_MARGIN = 0.1
+"""Time [s] added to a release's coast window (see :meth:`QPController._coast_time`)."""
+
+
 def _profile_arrays(robot: Robot) -> tuple[np.ndarray, ...] | None:
     profile = robot.spec.velocity_profile
     if profile is None:
@@ -259,6 +263,22 @@ class QPController(Controller):
         return min(self._joint_margins(self.configuration.data.qpos).tolist()) >= (
             self.limit_tolerance
         )
+
+    def _coast_time(self) -> float:
+        """Twice the time the slowest-braking joint needs at its ``a_max`` (plus its jerk
+        ramp and what remains of the Cartesian command ramp), and ``COAST_MARGIN`` [s].
+        """
+        if self.acceleration_limit is None:
+            return 0.0
+        robot = self.robot
+        t = float(np.max(np.abs(self._qdot_prev) / robot.a_max))
+        if robot.spec.j_max is not None:
+            t += float(np.max(robot.a_max / np.array(robot.spec.j_max)))
+        if self._a_cartesian_max is not None:
+            a_lin, a_ang = self._a_cartesian_max
+            ramped = self._twist_ramped
+            t += max(np.linalg.norm(ramped[:3]) / a_lin, np.linalg.norm(ramped[3:]) / a_ang)
+        return 2.0 * t + COAST_MARGIN
 
     def _stopping_displacement(self, dt: float) -> np.ndarray:
         """Braking distance at the acceleration limits, plus one step of latency [rad]."""

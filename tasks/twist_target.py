@@ -91,6 +91,27 @@ class TwistTarget:
         w_err = quat_error(self.quat, quat_tcp)
         self.quat = quat_mul(quat_from_rotvec(factor * w_err), quat_tcp)
 
+    def catch_up(
+        self,
+        p_tcp: np.ndarray,
+        quat_tcp: np.ndarray,
+        direction: np.ndarray | None = None,
+        axis: np.ndarray | None = None,
+    ) -> None:
+        """Drop the backlog behind the TCP along a unit world ``direction`` and about a
+        unit world ``axis``: where the TCP has passed the target that way, the target
+        moves up to it (that component only; the rest of the backlog stays).
+        """
+        if direction is not None:
+            behind = float((self.p - p_tcp) @ direction)  # < 0: the TCP is ahead
+            if behind < 0.0:
+                self.p = self.p - behind * direction
+        if axis is not None:
+            w_err = quat_error(self.quat, quat_tcp)
+            behind = float(w_err @ axis)
+            if behind < 0.0:
+                self.quat = quat_mul(quat_from_rotvec(w_err - behind * axis), quat_tcp)
+
     def pull_in(self, T_world_tcp: SE3) -> bool:
         """Apply the leash toward ``T_world_tcp``; return True if the target was pulled."""
         wxyz_xyz = np.asarray(T_world_tcp.wxyz_xyz)

@@ -42,9 +42,10 @@ if CHROMIUM is None:
 STOP_SPEED = 1e-3
 """TCP speed counted as stopped [m/s]."""
 STOP_WITHIN = 0.4
-"""Seconds from the release to rest [s]: at 0.15 m/s the Panda passes its target and is
-drawn back, at rest 0.15 s later at a steady 60 Hz (README, the twist target); ticks
-late on two busy cores stretch that (measured 0.32 s in a full suite run)."""
+"""Seconds from the release to rest [s]: at 0.15 m/s the Panda passes its target and
+rests where its braking ends, 0.08 s later at a steady 60 Hz (0.15 s when it was drawn
+back to the target: README, the twist target); ticks late on two busy cores stretch
+that (measured 0.32 s in a full suite run before)."""
 
 
 class WebApp:
