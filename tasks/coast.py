@@ -37,10 +37,9 @@ class _Coast:
     """Time left [s] for the stop to come in (after it, the coast ends with no catch-up)."""
 
 
-def _unit(v: np.ndarray) -> np.ndarray | None:
-    x, y, z = v.tolist()
-    norm = math.sqrt(x * x + y * y + z * z)
-    return None if norm == 0.0 else v / norm
+def _unit(v: list[float]) -> np.ndarray:
+    x, y, z = v
+    return np.array(v) / math.sqrt(x * x + y * y + z * z)
 
 
 class CoastStop:
@@ -51,8 +50,8 @@ class CoastStop:
 
     def reset(self) -> None:
         """Forget the command and any coast (after a reset or a hold)."""
-        self._commanded: list[np.ndarray | None] = [None, None]
-        """Unit directions of the last nonzero linear and angular command (world)."""
+        self._commanded: list[list[float] | None] = [None, None]
+        """The last nonzero linear and angular command (world axes), while it lasts."""
         self._coasts: list[_Coast | None] = [None, None]
         """The linear and the angular coast under way, if any."""
         self._p_prev: np.ndarray | None = None
@@ -68,15 +67,15 @@ class CoastStop:
         angular part that drops to zero starts a coast of at most ``coast_time()`` [s]
         (asked only then; 0: none); a nonzero part ends that part's coast.
         """
-        for k, part in enumerate((twist_world[:3], twist_world[3:])):
-            direction = _unit(part)
-            if direction is not None:
-                self._commanded[k] = direction
+        values = twist_world.tolist()  # six floats: plain Python is fastest
+        for k, part in enumerate((values[:3], values[3:])):
+            if part[0] or part[1] or part[2]:
+                self._commanded[k] = part
                 self._coasts[k] = None
             elif self._commanded[k] is not None:
                 duration = coast_time()
                 if duration > 0.0:
-                    self._coasts[k] = _Coast(self._commanded[k], duration)
+                    self._coasts[k] = _Coast(_unit(self._commanded[k]), duration)
                 self._commanded[k] = None
 
     def watch(
