@@ -26,11 +26,6 @@ import numpy as np
 from .rotations import quat_error
 from .twist_target import TwistTarget
 
-TURN_RELEASE = 0.5
-"""A command turning from its last direction releases the part no longer commanded when
-that part is at least this fraction of it (0.5: a turn of 30 degrees or more), and a
-command with at least this fraction along a coast's direction ends the coast."""
-
 
 @dataclass(slots=True)
 class _Coast:
@@ -68,40 +63,20 @@ class CoastStop:
         return self._coasts[0] is not None or self._coasts[1] is not None
 
     def command(self, twist_world: np.ndarray, coast_time: Callable[[], float]) -> None:
-        """Take this step's command ``[v; w]`` (m/s, rad/s, world axes).
-
-        A linear or angular part that drops to zero releases its last direction; one that
-        turns away from it (by ``TURN_RELEASE`` or more) releases the part of it the new
-        direction no longer commands (``w`` + ``d`` down to ``d`` releases ``w``). A
-        release starts a coast of at most ``coast_time()`` [s] (asked only then; 0: none).
-        A command that has ``TURN_RELEASE`` of its direction along a coast ends it.
+        """Take this step's command ``[v; w]`` (m/s, rad/s, world axes). A linear or
+        angular part that drops to zero starts a coast of at most ``coast_time()`` [s]
+        (asked only then; 0: none); a nonzero part ends that part's coast.
         """
         values = twist_world.tolist()  # six floats: plain Python is fastest
         for k, part in enumerate((values[:3], values[3:])):
-            previous = self._commanded[k]
-            if not (part[0] or part[1] or part[2]):
-                if previous is not None:
-                    self._commanded[k] = None
-                    self._start(k, _unit(previous), coast_time)
-                continue
-            self._commanded[k] = part
-            if part == previous:  # held: nothing changed
-                continue
-            direction = _unit(part)
-            coast = self._coasts[k]
-            if coast is not None and abs(float(direction @ coast.direction)) >= TURN_RELEASE:
-                self._coasts[k] = None  # commanded along it again
-            if previous is not None:
-                old = _unit(previous)
-                released = old - float(old @ direction) * direction
-                norm = math.sqrt(float(released @ released))
-                if norm >= TURN_RELEASE:
-                    self._start(k, released / norm, coast_time)
-
-    def _start(self, k: int, direction: np.ndarray, coast_time: Callable[[], float]) -> None:
-        duration = coast_time()
-        if duration > 0.0:
-            self._coasts[k] = _Coast(direction, duration)
+            if part[0] or part[1] or part[2]:
+                self._commanded[k] = part
+                self._coasts[k] = None
+            elif self._commanded[k] is not None:
+                duration = coast_time()
+                if duration > 0.0:
+                    self._coasts[k] = _Coast(_unit(self._commanded[k]), duration)
+                self._commanded[k] = None
 
     def watch(
         self, target: TwistTarget, p_tcp: np.ndarray, quat_tcp: np.ndarray, dt: float

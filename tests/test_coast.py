@@ -73,29 +73,6 @@ def test_no_catch_up_after_the_coast_window_or_before_a_release():
     assert pushed.p[0] == 0.0 and not coast.coasting
 
 
-def test_a_turn_releases_the_part_no_longer_commanded():
-    coast, target = CoastStop(), _target_at([0.0, 0.0, 0.0])
-    diagonal, sideways = np.array([0.2, 0.2, 0, 0, 0, 0]), np.array([0, 0.2, 0, 0, 0, 0])
-    coast.command(diagonal, lambda: 1.0)
-    coast.watch(target, np.zeros(3), IDENTITY, DT)
-    coast.command(sideways, lambda: 1.0)  # w + d -> d: x released, y still commanded
-    assert coast.coasting
-    for p in ([0.01, 0.0, 0.0], [0.015, 0.01, 0.0], [0.015, 0.02, 0.0]):  # x stops
-        coast.watch(target, np.array(p), IDENTITY, DT)
-    np.testing.assert_allclose(target.p, [0.015, 0.0, 0.0])  # x caught up, y left alone
-    assert not coast.coasting
-    slight = CoastStop()
-    slight.command(diagonal, lambda: 1.0)
-    slight.command(np.array([0.2, 0.25, 0, 0, 0, 0]), lambda: 1.0)  # a 6 degree turn
-    assert not slight.coasting
-    back = CoastStop()
-    back.command(diagonal, lambda: 1.0)
-    back.command(sideways, lambda: 1.0)
-    back.command(diagonal, lambda: 1.0)  # x commanded again: its coast ends; what coasts
-    # now is the part of d the diagonal no longer commands (d's excess over w + d)
-    np.testing.assert_allclose(back._coasts[0].direction, [-(0.5**0.5), 0.5**0.5, 0.0])
-
-
 def test_a_rotation_released_is_caught_up_about_its_axis():
     coast, target = CoastStop(), _target_at([0, 0, 0])
     spin = np.array([0, 0, 0, 0, 0, 1.0])
@@ -145,22 +122,6 @@ def test_a_released_arm_rests_where_its_coast_ends(robot_name):
     assert past == pytest.approx(past_before, abs=1.5e-3)  # the coast is the same
     assert back_before > 8e-3
     assert back < 3e-3
-
-
-def test_a_key_let_go_of_two_rests_where_its_axis_stopped(panda):
-    """w + d held, then only d: the x motion stops without coming back (10 mm before)."""
-    diagonal, sideways = np.array([0.3, 0.3, 0, 0, 0, 0]), np.array([0, 0.3, 0, 0, 0, 0])
-
-    def x_back(ctrl):
-        xs = []
-        for i in range(70):
-            ctrl.step(diagonal if i < 40 else sideways, DT)
-            xs.append(ctrl.tcp_pose_arrays()[0][0])
-        xs = np.array(xs[39:])
-        return xs.max() - xs[-1]
-
-    assert x_back(_NoCatchUp(panda)) > 8e-3
-    assert x_back(QPController(panda)) < 3e-3
 
 
 def test_a_released_rotation_rests_where_it_stops(panda):
