@@ -135,4 +135,4 @@ def test_the_app_flies_the_arm_from_the_pad(tmp_path):
     assert 0.08 < x.max() - x[0] < 0.2  # about 1 s at 0.15 m/s
     moving = log.arrays["twist_cmd"][:, 0] > 0
     assert np.all(log.arrays["raw"][moving, 1] < -0.99)  # lefty logged raw
-    assert abs(x[-1] - x.max()) < 0.01  # stopped after release
+    assert abs(x[-1] - x.max()) < 0.002  # stopped after release, not drawn back (3 mm before)

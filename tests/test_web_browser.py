@@ -180,6 +180,8 @@ def test_holding_w_moves_the_tcp_forward_and_release_stops_it(browser, app, tmp_
     dp = a["tcp_pos"][i1] - a["tcp_pos"][i0]
     assert dp[0] > 0.15 and abs(dp[1]) < 0.02 and abs(dp[2]) < 0.02  # +x at 0.15 m/s
     assert stop_delay(log, a["t"][i1]) < STOP_WITHIN
+    x_after = a["tcp_pos"][i1:, 0]
+    assert x_after.max() - x_after[-1] < 0.002  # rests where it stopped (3 mm back before)
     assert log.meta["browser"]["messages"] > 20  # key events and the 50 ms heartbeat
     # The camera did not take W: the view changed only where the arm moved.
     assert_arm_drawn_and_moved(before, after)
