@@ -270,10 +270,10 @@ class QPController(Controller):
         """
         if self.acceleration_limit is None:
             return 0.0
-        robot = self.robot
-        t = float(np.max(np.abs(self._qdot_prev) / robot.a_max))
-        if robot.spec.j_max is not None:
-            t += float(np.max(robot.a_max / np.array(robot.spec.j_max)))
+        a_max, j_max = self.robot.a_max, self.acceleration_limit.j_max
+        t = float(np.max(np.abs(self._qdot_prev) / a_max))
+        if j_max is not None:
+            t += float(np.max(a_max / j_max))
         if self._a_cartesian_max is not None:
             a_lin, a_ang = self._a_cartesian_max
             ramped = self._twist_ramped

@@ -94,20 +94,18 @@ class CoastStop:
         if p_prev is None:  # no motion known: nothing to follow
             self._coasts = [None, None]
             return
+        moved = (  # how far the TCP went forward along each coast's direction
+            None if linear is None else float((p_tcp - p_prev) @ linear.direction),
+            None if angular is None else float(quat_error(quat_tcp, quat_prev) @ angular.direction),
+        )
         catch_up: list[np.ndarray | None] = [None, None]
-        if linear is not None:
-            linear.remaining -= dt
-            if linear.remaining < 0.0:
-                self._coasts[0] = None
-            elif float((p_tcp - p_prev) @ linear.direction) <= 0.0:
-                self._coasts[0] = None
-                catch_up[0] = linear.direction
-        if angular is not None:
-            angular.remaining -= dt
-            if angular.remaining < 0.0:
-                self._coasts[1] = None
-            elif float(quat_error(quat_tcp, quat_prev) @ angular.direction) <= 0.0:
-                self._coasts[1] = None
-                catch_up[1] = angular.direction
+        for k, (coast, forward) in enumerate(zip(self._coasts, moved, strict=True)):
+            if coast is None:
+                continue
+            coast.remaining -= dt
+            if coast.remaining < 0.0 or forward <= 0.0:
+                self._coasts[k] = None
+                if coast.remaining >= 0.0:  # stopped in time: rest there
+                    catch_up[k] = coast.direction
         if catch_up[0] is not None or catch_up[1] is not None:
             target.catch_up(p_tcp, quat_tcp, *catch_up)
