@@ -177,6 +177,15 @@ def build_scenarios(rate: float, robot: Robot | None = None) -> dict[str, Callab
     return factories
 
 
+def random_session(rate: float, robot: Robot, seed: int, seconds: float = 180.0) -> Scenario:
+    """The random scenario with another seed, turned toward the robot as the others are."""
+    return Scenario(
+        f"random seed {seed}",
+        f"{seconds:g} s of random held keys (0-2 at a time, 0.3-2 s each), seed {seed}.",
+        _rotated(random_teleop(rate, seconds, seed), _yaw(robot)),
+    )
+
+
 def _turned(scenario: Scenario, R: np.ndarray) -> Scenario:
     return Scenario(scenario.name, scenario.description, _rotated(scenario.ticks, R))
 

@@ -1,0 +1,97 @@
+"""The many-seed singularity sweep: its counts against the A/B runner's trace, and its CLI."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from controller import QPController, load_robot
+from teleop import singularity_sweep as sweep_module
+from teleop.ab import run_one
+from teleop.scenarios import build_scenarios, random_session
+from teleop.singularity_sweep import REST_SPEED, SPIKE, main, run_seed
+
+RATE = 60.0
+
+
+@pytest.fixture(scope="module")
+def ur5e():
+    return load_robot("ur5e")
+
+
+def test_seed_zero_is_the_ab_tables_random_scenario(ur5e):
+    ab = build_scenarios(RATE, ur5e)["random"]().ticks
+    ours = random_session(RATE, ur5e, 0).ticks
+    assert len(ours) == len(ab) == 180 * 60
+    assert all(np.array_equal(a.twist, b.twist) for a, b in zip(ab, ours, strict=True))
+    other = random_session(RATE, ur5e, 1).ticks
+    assert any(not np.array_equal(a.twist, b.twist) for a, b in zip(other, ab, strict=True))
+
+
+def test_counts_match_the_ab_runners_trace(ur5e):
+    # UR5e seed 26: in its first 20 s six entries, 1.9 of 2.8 s above at rest (measured).
+    seconds = 20.0
+    got = run_seed(ur5e, 26, seconds)
+    trace = run_one(
+        ur5e, QPController(ur5e), random_session(RATE, ur5e, 26, seconds), RATE, "kinematic"
+    )
+    above = trace["cond"] > SPIKE
+    resting = np.abs(trace["qdot"]).max(axis=1) < REST_SPEED
+    assert got.entries >= 2 and got.at_rest_s > 0.0  # the scenario this test needs
+    assert got.above_s == pytest.approx(above.sum() / RATE)
+    assert got.entries == int(above[0]) + int(np.sum(above[1:] & ~above[:-1]))
+    assert got.at_rest_s == pytest.approx((above & resting).sum() / RATE)
+    assert got.max_cond == pytest.approx(trace["cond"].max())
+    assert got.max_vel_ratio == pytest.approx(trace["vel_ratio"].max())
+    assert got.min_limit_margin == pytest.approx(trace["limit_margin"].min())
+    assert got.max_vel_ratio <= 1.0 + 1e-9 and got.min_limit_margin >= -1e-9
+
+
+def test_cli_writes_one_row_per_seed_in_workers(tmp_path, capsys):
+    out = tmp_path / "sweep.csv"
+    code = main(["--robot", "panda", "--seeds", "2", "--first-seed", "3", "--seconds", "2"])
+    assert code == 0
+    code = main(
+        ["--robot", "panda", "--seeds", "2", "--first-seed", "3", "--seconds", "2", "--jobs", "2"]
+        + ["--out", str(out)]
+    )
+    assert code == 0
+    rows = list(csv.DictReader(out.open()))
+    assert [int(r["seed"]) for r in rows] == [3, 4]
+    printed = capsys.readouterr().out
+    assert "panda: 2 random sessions of 2 s (seeds 3-4)" in printed
+
+
+def test_an_interrupted_sweep_keeps_the_seeds_that_finished(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "sweep.csv"
+    real = sweep_module.run_seed
+
+    def interrupted_at_the_second(robot, seed, seconds, rate=RATE):
+        if seed == 1:
+            raise KeyboardInterrupt
+        return real(robot, seed, seconds, rate)
+
+    monkeypatch.setattr(sweep_module, "run_seed", interrupted_at_the_second)
+    code = main(["--seeds", "3", "--seconds", "1", "--jobs", "1", "--out", str(out)])
+    assert code == 130
+    assert [int(r["seed"]) for r in csv.DictReader(out.open())] == [0]
+    assert "1 of 3 seeds finished" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["--seeds", "0"], ["--first-seed", "-1"], ["--robot", "nope"], ["--seconds", "x"]],
+)
+def test_bad_values_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_unwritable_output_is_one_line_before_any_session(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["--seeds", "1", "--out", str(blocker / "sweep.csv")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: cannot write the sweep table") and "\n" not in err
