@@ -13,7 +13,9 @@ safety, DAQP, the arm's calibrated slowdown) through the random scenario for eac
   ``REST_SPEED``): an arm that stopped at a singularity stays there until a command leads
   it out (no motion is made up for it), so ``above`` also measures how long the random
   keys took to do that; the entries are what the controller decides;
-- the largest cond.
+- the largest cond;
+- what the slowdown costs: the time halted at a singularity, and the TCP's path over
+  the commanded one.
 
 Seeds run in forked workers (``--jobs``, default one per core).
 """
@@ -27,7 +29,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from controller import QPController, Robot, TeleopIKError, load_robot
+from controller import QPController, Robot, Status, TeleopIKError, load_robot
 from controller.registry import ROBOTS
 
 from .ab_workers import in_workers, job_count
@@ -55,6 +57,10 @@ class SeedEpisodes:
     at_rest_s: float
     """Of ``above_s``, the time the arm was at rest [s]."""
     max_cond: float
+    halted_s: float
+    """Time halted at a singularity [s] (what the slowdown costs, with the slowed steps)."""
+    path_ratio: float
+    """TCP path length over the commanded path length (how much of the command was flown)."""
     max_vel_ratio: float
     """Largest max_i |qdot_i| / v_max_i over the session (<= 1: limits kept)."""
     min_limit_margin: float
@@ -67,8 +73,10 @@ def run_seed(robot: Robot, seed: int, seconds: float, rate: float = RATE) -> See
     controller = QPController(robot)
     controller.reset(robot.q_home)
     dt = 1.0 / rate
-    above = at_rest = entries = 0
-    max_cond = max_vel = 0.0
+    above = at_rest = entries = halted = 0
+    max_cond = max_vel = path = commanded = 0.0
+    data, site = controller.configuration.data, robot.tcp_site_id
+    p_prev = data.site_xpos[site].copy()
     min_margin = np.inf
     was_above = False
     for tick in scenario.ticks:
@@ -79,11 +87,25 @@ def run_seed(robot: Robot, seed: int, seconds: float, rate: float = RATE) -> See
             at_rest += float(np.abs(r.qdot).max()) < REST_SPEED
             entries += not was_above
         was_above = is_above
+        halted += r.status is Status.HALTED_AT_SINGULARITY
+        p = data.site_xpos[site]
+        path += float(np.linalg.norm(p - p_prev))
+        p_prev[:] = p
+        if tick.fresh:
+            commanded += float(np.linalg.norm(tick.twist[:3])) * dt
         max_cond = max(max_cond, r.cond)
         max_vel = max(max_vel, r.vel_ratio)
         min_margin = min(min_margin, r.limit_margin)
     return SeedEpisodes(
-        seed, above * dt, entries, at_rest * dt, max_cond, max_vel, float(min_margin)
+        seed,
+        above * dt,
+        entries,
+        at_rest * dt,
+        max_cond,
+        halted * dt,
+        path / commanded if commanded else 1.0,
+        max_vel,
+        float(min_margin),
     )
 
 
@@ -138,6 +160,8 @@ def summary(robot: Robot, results: list[SeedEpisodes], seconds: float) -> str:
             f"> 1 s: {int((above > 1.0).sum())}; worst seed {worst.seed} ({worst.above_s:.1f} s)",
             f"  max cond per session: median {np.median([r.max_cond for r in results]):,.0f}, "
             f"largest {max(r.max_cond for r in results):,.0f}",
+            f"  cost: halted at a singularity {sum(r.halted_s for r in results):.1f} s in all; TCP "
+            f"path / commanded path: median {np.median([r.path_ratio for r in results]):.3f}",
             f"  limits: max |qdot|/v_max {max(r.max_vel_ratio for r in results):.3f}, "
             f"min joint margin {min(r.min_limit_margin for r in results):.4f} rad",
         ]

@@ -5,7 +5,7 @@ import csv
 import numpy as np
 import pytest
 
-from controller import QPController, load_robot
+from controller import QPController, Status, load_robot
 from teleop import singularity_sweep as sweep_module
 from teleop.ab import run_one
 from teleop.scenarios import build_scenarios, random_session
@@ -42,6 +42,16 @@ def test_counts_match_the_ab_runners_trace(ur5e):
     assert got.entries == int(above[0]) + int(np.sum(above[1:] & ~above[:-1]))
     assert got.at_rest_s == pytest.approx((above & resting).sum() / RATE)
     assert got.max_cond == pytest.approx(trace["cond"].max())
+    assert got.halted_s == pytest.approx(
+        np.sum(trace["status"] == Status.HALTED_AT_SINGULARITY.value) / RATE
+    )
+    home = QPController(ur5e)
+    home.reset(ur5e.q_home)
+    tcp = np.vstack([home.tcp_pose_arrays()[0], trace["tcp_pos"]])
+    commanded = np.linalg.norm(trace["twist_cmd"][:, :3], axis=1).sum() / RATE
+    assert got.path_ratio == pytest.approx(
+        np.linalg.norm(np.diff(tcp, axis=0), axis=1).sum() / commanded
+    )
     assert got.max_vel_ratio == pytest.approx(trace["vel_ratio"].max())
     assert got.min_limit_margin == pytest.approx(trace["limit_margin"].min())
     assert got.max_vel_ratio <= 1.0 + 1e-9 and got.min_limit_margin >= -1e-9
