@@ -382,15 +382,24 @@ class Controller(abc.ABC):
         """
         cond = metrics.cond
         stop = self._stopping_displacement(dt)
+        carried_in = False
         if stop.any():
-            cond = max(cond, self._cond_after(stop))
+            cond_stop = self._cond_after(stop)
+            carried_in = cond_stop > metrics.cond
+            cond = max(cond, cond_stop)
         if cond <= self.singularity.lower:
             return 1.0, None
         twist_jac = twist
         if R_world_jac is not None:  # express the command in the Jacobian's frame
             twist_jac = (twist.reshape(2, 3) @ R_world_jac).reshape(6)  # R^T v, R^T w
         return singularity_scale(
-            jac, cond, twist_jac, self.singularity, self._cond_after, cond_now=metrics.cond
+            jac,
+            cond,
+            twist_jac,
+            self.singularity,
+            self._cond_after,
+            cond_now=metrics.cond,
+            carried_in=carried_in,
         )
 
     def _stopping_displacement(self, dt: float) -> np.ndarray:

@@ -6,7 +6,13 @@ scaled by ``1 - (cond - lower) / (upper - lower)``, reaching zero (halt) at ``up
 ``upper`` is the hard threshold for motion *toward* the singularity and the hard
 threshold times the multiplier for motion leaving it. "Toward" is decided by a small
 look-ahead step along the command itself (``J^+`` of the command's direction, capped):
-the command moves toward the singularity if cond grows along it. (MoveIt Servo signs
+the command moves toward the singularity if cond grows along it. So does any step where
+the arm's own motion carries it in (braking to rest from its joint velocity raises cond),
+whatever the command: without a command, or with one that leaves, the QP still moves the
+arm by its momentum, the leash's backlog and the posture task, and counting such steps as
+leaving let them run to twice the hard stop unhalted (measured over 50 random sessions of
+3 minutes each: the UR5e entered cond > 500 111 times, 3 with this rule; see README).
+(MoveIt Servo signs
 the least-singular output direction instead; that fails where both signs leave the
 singularity, as at the UR5e's shoulder singularity, and halts motions that would
 leave it.)
@@ -51,7 +57,8 @@ class SingularityParams:
     """A command that leaves the singularity keeps at least this fraction of its speed,
     however deep in the arm is: a halt is only ever for motion toward it (MoveIt's rule
     also halts leaving motion past the relaxed threshold, and an arm that coasted there
-    could never get out)."""
+    could never get out; here a halted arm comes to rest, and at rest nothing carries it
+    in, so the leaving command moves it out)."""
 
     def __post_init__(self) -> None:
         if not (1.0 <= self.lower < self.hard_stop and self.leaving_multiplier >= 1.0):
@@ -67,6 +74,7 @@ def singularity_scale(
     params: SingularityParams,
     cond_after: Callable[[np.ndarray], float],
     cond_now: float | None = None,
+    carried_in: bool = False,
 ) -> tuple[float, Status]:
     """Velocity scale in [0, 1] and status for a command near a singularity.
 
@@ -79,13 +87,16 @@ def singularity_scale(
         cond_after: cond of the Jacobian after the arm displacement ``dq_arm`` (N,).
         cond_now: cond(jac) at the current configuration (default ``cond``), which the
             look-ahead along the command is compared with.
+        carried_in: The arm's own motion (braking to rest from its current joint
+            velocity) raises cond: the step counts as moving toward the singularity
+            whatever the command's direction.
 
     """
     if cond <= params.lower:
         return 1.0, Status.TRACKING
     norm = math.sqrt(twist @ twist)
-    moving_toward = False
-    if norm > 0.0:
+    moving_toward = carried_in
+    if norm > 0.0 and not moving_toward:
         step = (params.lookahead / norm) * twist
         # Damped inverse J^T (J J^T + eps I)^-1 (= V diag(s / (s^2 + eps)) U^T, finite at
         # the singularity), by one small solve instead of an SVD.

@@ -5,6 +5,7 @@ import pytest
 
 from controller import DLSController, InvalidParameterError, QPController, Status
 from controller.singularity import SingularityParams, singularity_scale
+from teleop.scenarios import random_session
 
 DT = 1 / 60
 
@@ -110,3 +111,35 @@ def test_a_halt_brakes_the_joints_to_rest(ur5e):
     assert halted_speeds, "never halted"
     assert halted_speeds[-1] < 1e-6  # at rest
     assert abs(ctrl.q[2]) > 1e-3 and r.cond < 1e4  # never through the elbow singularity
+
+
+def test_motion_the_arm_carries_in_counts_as_toward_whatever_the_command():
+    """Braking from its joint velocity, the arm goes deeper (``carried_in``): a command
+    the look-ahead counts as leaving gets the toward threshold and scale."""
+    p = SingularityParams(lower=80, hard_stop=400, leaving_multiplier=2)
+    jac = np.hstack([np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 0.01]), np.zeros((6, 1))])
+    falls = lambda dq: 400 - 1e4 * dq[5]  # noqa: E731 - the command leaves
+    leaving = np.eye(6)[5]
+    assert singularity_scale(jac, 400, leaving, p, falls)[1] is Status.LEAVING_SINGULARITY
+    s, st = singularity_scale(jac, 400, leaving, p, falls, carried_in=True)
+    assert (s, st) == (0.0, Status.HALTED_AT_SINGULARITY)
+    s, st = singularity_scale(jac, 240, np.zeros(6), p, falls, carried_in=True)
+    assert st is Status.DECELERATING_TOWARD_SINGULARITY and s == pytest.approx(0.5)
+
+
+def test_an_arm_coasting_in_without_a_command_is_halted(ur5e):
+    """UR5e, random session seed 7: 6.8 s in, the keys released, the arm's own motion (its
+    braking and the leash's backlog) carried it from cond 367 to 538 and on to 6,643 while
+    the slowdown counted a step without a command as leaving (measured before the rule)."""
+    ctrl = QPController(ur5e)
+    ctrl.reset(ur5e.q_home)
+    coasting_in_band, max_cond = 0, 0.0
+    for tick in random_session(60.0, ur5e, 7, 8.0).ticks:
+        r = ctrl.step(tick.twist, DT)
+        max_cond = max(max_cond, r.cond)
+        released = not np.any(tick.twist)
+        coasting_in_band += (
+            released and r.cond > ur5e.spec.singularity.lower and (np.abs(r.qdot).max() > 0.1)
+        )
+    assert coasting_in_band > 10  # the case this test is about happens
+    assert max_cond < 2 * ur5e.spec.singularity.hard_stop  # 500: never past the leaving limit
