@@ -25,11 +25,12 @@ from __future__ import annotations
 import argparse
 import csv
 import sys
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from controller import QPController, Robot, Status, TeleopIKError, load_robot
+from controller import Controller, QPController, Robot, Status, TeleopIKError, load_robot
 from controller.registry import ROBOTS
 
 from .ab_workers import in_workers, job_count
@@ -67,10 +68,16 @@ class SeedEpisodes:
     """Smallest joint distance to a position limit [rad] (>= 0: limits kept)."""
 
 
-def run_seed(robot: Robot, seed: int, seconds: float, rate: float = RATE) -> SeedEpisodes:
-    """The QP controller as shipped through the random scenario of ``seed``."""
+def run_seed(
+    robot: Robot,
+    seed: int,
+    seconds: float,
+    rate: float = RATE,
+    make_controller: Callable[[Robot], Controller] = QPController,
+) -> SeedEpisodes:
+    """A controller (default: the QP as shipped) through the random scenario of ``seed``."""
     scenario = random_session(rate, robot, seed, seconds)
-    controller = QPController(robot)
+    controller = make_controller(robot)
     controller.reset(robot.q_home)
     dt = 1.0 / rate
     above = at_rest = entries = halted = 0

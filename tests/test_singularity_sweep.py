@@ -28,16 +28,13 @@ def test_seed_zero_is_the_ab_tables_random_scenario(ur5e):
     assert any(not np.array_equal(a.twist, b.twist) for a, b in zip(other, ab, strict=True))
 
 
-def test_counts_match_the_ab_runners_trace(ur5e):
-    # UR5e seed 26: in its first 20 s six entries, 1.9 of 2.8 s above at rest (measured).
-    seconds = 20.0
-    got = run_seed(ur5e, 26, seconds)
-    trace = run_one(
-        ur5e, QPController(ur5e), random_session(RATE, ur5e, 26, seconds), RATE, "kinematic"
-    )
+def _matches_the_ab_runners_trace(robot, seed, seconds, make_controller):
+    """run_seed's counts, each checked against the A/B runner's trace of the same run."""
+    got = run_seed(robot, seed, seconds, make_controller=make_controller)
+    scenario = random_session(RATE, robot, seed, seconds)
+    trace = run_one(robot, make_controller(robot), scenario, RATE, "kinematic")
     above = trace["cond"] > SPIKE
     resting = np.abs(trace["qdot"]).max(axis=1) < REST_SPEED
-    assert got.entries >= 2 and got.at_rest_s > 0.0  # the scenario this test needs
     assert got.above_s == pytest.approx(above.sum() / RATE)
     assert got.entries == int(above[0]) + int(np.sum(above[1:] & ~above[:-1]))
     assert got.at_rest_s == pytest.approx((above & resting).sum() / RATE)
@@ -45,16 +42,31 @@ def test_counts_match_the_ab_runners_trace(ur5e):
     assert got.halted_s == pytest.approx(
         np.sum(trace["status"] == Status.HALTED_AT_SINGULARITY.value) / RATE
     )
-    home = QPController(ur5e)
-    home.reset(ur5e.q_home)
+    home = make_controller(robot)
+    home.reset(robot.q_home)
     tcp = np.vstack([home.tcp_pose_arrays()[0], trace["tcp_pos"]])
     commanded = np.linalg.norm(trace["twist_cmd"][:, :3], axis=1).sum() / RATE
-    assert got.path_ratio == pytest.approx(
-        np.linalg.norm(np.diff(tcp, axis=0), axis=1).sum() / commanded
-    )
+    path = np.linalg.norm(np.diff(tcp, axis=0), axis=1).sum()
+    assert got.path_ratio == pytest.approx(path / commanded)
     assert got.max_vel_ratio == pytest.approx(trace["vel_ratio"].max())
     assert got.min_limit_margin == pytest.approx(trace["limit_margin"].min())
     assert got.max_vel_ratio <= 1.0 + 1e-9 and got.min_limit_margin >= -1e-9
+    return got
+
+
+def test_entries_match_the_trace_with_the_slowdown_off(ur5e):
+    # UR5e seed 7, slowdown off: six entries in its first 20 s (measured).
+    got = _matches_the_ab_runners_trace(
+        ur5e, 7, 20.0, lambda robot: QPController(robot, singularity=None)
+    )
+    assert got.entries >= 2 and got.max_cond > 1e4  # the case this test needs
+
+
+def test_rest_and_halts_match_the_trace_as_shipped():
+    # Panda seed 0, as shipped: 100.8 s in it brakes from a halt across cond 500 and rests
+    # there 2.35 s (measured).
+    got = _matches_the_ab_runners_trace(load_robot("panda"), 0, 105.0, QPController)
+    assert got.at_rest_s > 0.0 and got.halted_s > 0.0  # the case this test needs
 
 
 def test_cli_writes_one_row_per_seed_in_workers(tmp_path, capsys):
