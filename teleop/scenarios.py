@@ -179,11 +179,7 @@ def build_scenarios(rate: float, robot: Robot | None = None) -> dict[str, Callab
 
 def random_session(rate: float, robot: Robot, seed: int, seconds: float = 180.0) -> Scenario:
     """The random scenario with another seed, turned toward the robot as the others are."""
-    return Scenario(
-        f"random seed {seed}",
-        f"{seconds:g} s of random held keys (0-2 at a time, 0.3-2 s each), seed {seed}.",
-        _rotated(random_teleop(rate, seconds, seed), _yaw(robot)),
-    )
+    return _turned(_random(rate, f"random seed {seed}", seconds, seed), _yaw(robot))
 
 
 def _turned(scenario: Scenario, R: np.ndarray) -> Scenario:
@@ -223,9 +219,15 @@ def _common(rate: float) -> dict[str, Callable[[], Scenario]]:
             "Push down (-z, 0.15 m/s) for 5 s, into the floor, then slide sideways.",
             _twist(rate, 5.0, [0, 0, -0.15, 0, 0, 0]) + _twist(rate, 2.0, [0, 0.1, 0, 0, 0, 0]),
         ),
-        "random": lambda: Scenario(
-            "random",
-            "3 minutes of random held keys (0-2 at a time, 0.3-2 s each), seed 0.",
-            random_teleop(rate),
-        ),
+        "random": lambda: _random(rate, "random"),
     }
+
+
+def _random(rate: float, name: str, seconds: float = 180.0, seed: int = 0) -> Scenario:
+    """Random held keys for an arm reaching along +x."""
+    length = "3 minutes" if seconds == 180.0 else f"{seconds:g} s"
+    return Scenario(
+        name,
+        f"{length} of random held keys (0-2 at a time, 0.3-2 s each), seed {seed}.",
+        random_teleop(rate, seconds, seed),
+    )
