@@ -144,10 +144,12 @@ def tcp_speed(log):
     return np.linalg.norm(np.gradient(a["tcp_pos"], a["t"], axis=0), axis=1)
 
 
-def stop_delay(log, t_release):
-    """Seconds from ``t_release`` until the TCP speed stays below STOP_SPEED."""
+def stop_delay(log, t_release, before=None):
+    """Seconds from ``t_release`` until the TCP speed stays below STOP_SPEED (counting the
+    ticks where ``before`` is True, if given: all of them by default)."""
     t, speed = log.arrays["t"], tcp_speed(log)
-    moving = np.flatnonzero((t >= t_release) & (speed > STOP_SPEED))
+    counted = (t >= t_release) if before is None else (t >= t_release) & before
+    moving = np.flatnonzero(counted & (speed > STOP_SPEED))
     return 0.0 if len(moving) == 0 else float(t[moving[-1]] - t_release)
 
 
@@ -266,10 +268,12 @@ def test_a_stalled_control_socket_brakes_within_the_timeout(app):
     wall0 = log.meta["wall0_monotonic"]
     # The quit ends the stall: the tick that takes it sees a live page still holding W
     # (that client never released it), so only the ticks before it count.
-    fresh = (a["fresh"] > 0.5) & (wall0 + a["wall"] < t_quit)
+    # (Measured once in CI: the quit's tick moved the arm again, 1.38 s after the stall.)
+    stalled = wall0 + a["wall"] < t_quit
+    fresh = (a["fresh"] > 0.5) & stalled
     last_fresh_w = np.flatnonzero(fresh & held_mask(log, "w"))[-1]
     assert abs((wall0 + a["wall"][last_fresh_w]) - t_silent) < 0.3
-    assert stop_delay(log, a["t"][last_fresh_w]) < 0.15 + 0.1 + STOP_WITHIN
+    assert stop_delay(log, a["t"][last_fresh_w], stalled) < 0.15 + 0.1 + STOP_WITHIN
     assert not fresh[last_fresh_w + 15 : last_fresh_w + 60].any()  # 0.25-1 s later
     assert Status.COMMAND_TIMEOUT.value in set(a["status"][last_fresh_w : last_fresh_w + 30])
 
