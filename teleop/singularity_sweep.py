@@ -14,8 +14,8 @@ safety, DAQP, the arm's calibrated slowdown) through the random scenario for eac
   it out (no motion is made up for it), so ``above`` also measures how long the random
   keys took to do that; the entries are what the controller decides;
 - the largest cond;
-- what the slowdown costs: the time halted at a singularity, and the TCP's path over
-  the commanded one.
+- what the slowdown costs: the time halted at a singularity (and how many halts), and the
+  TCP's path over the commanded one.
 
 Seeds run in forked workers (``--jobs``, default one per core).
 """
@@ -60,6 +60,9 @@ class SeedEpisodes:
     max_cond: float
     halted_s: float
     """Time halted at a singularity [s] (what the slowdown costs, with the slowed steps)."""
+    halts: int
+    """Halts at a singularity: how often the status turned to halted (an arm that flickers
+    between halted and moving counts each time)."""
     path_ratio: float
     """TCP path length over the commanded path length (how much of the command was flown)."""
     max_vel_ratio: float
@@ -80,12 +83,12 @@ def run_seed(
     controller = make_controller(robot)
     controller.reset(robot.q_home)
     dt = 1.0 / rate
-    above = at_rest = entries = halted = 0
+    above = at_rest = entries = halted = halts = 0
     max_cond = max_vel = path = commanded = 0.0
     data, site = controller.configuration.data, robot.tcp_site_id
     p_prev = data.site_xpos[site].copy()
     min_margin = np.inf
-    was_above = False
+    was_above = was_halted = False
     for tick in scenario.ticks:
         r = controller.step(tick.twist if tick.fresh else None, dt)
         is_above = r.cond > SPIKE
@@ -94,7 +97,10 @@ def run_seed(
             at_rest += float(np.abs(r.qdot).max()) < REST_SPEED
             entries += not was_above
         was_above = is_above
-        halted += r.status is Status.HALTED_AT_SINGULARITY
+        is_halted = r.status is Status.HALTED_AT_SINGULARITY
+        halted += is_halted
+        halts += is_halted and not was_halted
+        was_halted = is_halted
         p = data.site_xpos[site]
         path += float(np.linalg.norm(p - p_prev))
         p_prev[:] = p
@@ -110,6 +116,7 @@ def run_seed(
         at_rest * dt,
         max_cond,
         halted * dt,
+        halts,
         path / commanded if commanded else 1.0,
         max_vel,
         float(min_margin),
@@ -167,8 +174,9 @@ def summary(robot: Robot, results: list[SeedEpisodes], seconds: float) -> str:
             f"> 1 s: {int((above > 1.0).sum())}; worst seed {worst.seed} ({worst.above_s:.1f} s)",
             f"  max cond per session: median {np.median([r.max_cond for r in results]):,.0f}, "
             f"largest {max(r.max_cond for r in results):,.0f}",
-            f"  cost: halted at a singularity {sum(r.halted_s for r in results):.1f} s in all; TCP "
-            f"path / commanded path: median {np.median([r.path_ratio for r in results]):.3f}",
+            f"  cost: halted at a singularity {sum(r.halted_s for r in results):.1f} s in all, in "
+            f"{sum(r.halts for r in results)} halts; TCP path / commanded path: median "
+            f"{np.median([r.path_ratio for r in results]):.3f}",
             f"  limits: max |qdot|/v_max {max(r.max_vel_ratio for r in results):.3f}, "
             f"min joint margin {min(r.min_limit_margin for r in results):.4f} rad",
         ]

@@ -39,9 +39,9 @@ def _matches_the_ab_runners_trace(robot, seed, seconds, make_controller):
     assert got.entries == int(above[0]) + int(np.sum(above[1:] & ~above[:-1]))
     assert got.at_rest_s == pytest.approx((above & resting).sum() / RATE)
     assert got.max_cond == pytest.approx(trace["cond"].max())
-    assert got.halted_s == pytest.approx(
-        np.sum(trace["status"] == Status.HALTED_AT_SINGULARITY.value) / RATE
-    )
+    halted = trace["status"] == Status.HALTED_AT_SINGULARITY.value
+    assert got.halted_s == pytest.approx(halted.sum() / RATE)
+    assert got.halts == int(halted[0]) + int(np.sum(halted[1:] & ~halted[:-1]))
     home = make_controller(robot)
     home.reset(robot.q_home)
     tcp = np.vstack([home.tcp_pose_arrays()[0], trace["tcp_pos"]])
