@@ -177,6 +177,8 @@ class Controller(abc.ABC):
         self._twist_ramped = np.zeros(6)
         self._last_dt: float | None = None
         self._sing_scale = 1.0
+        self._leaving_singularity = False
+        """The slowdown's look-ahead found this step's command leads out of a singularity."""
         self._coast.reset()
         self._on_reset()
 
@@ -330,6 +332,7 @@ class Controller(abc.ABC):
             scale = 1.0
             if metrics.cond > 0.5 * self.singularity.lower:
                 scale, sing_status = self._singularity_scale(jac, R_world_jac, metrics, twist, dt)
+            self._leaving_singularity = sing_status is Status.LEAVING_SINGULARITY
             # The scale drops at once but recovers at most RECOVERY_RATE per second, so
             # the arm does not hunt in and out of the slowdown band.
             recovered = self._sing_scale + self.singularity.recovery_rate * dt

@@ -46,6 +46,7 @@ from tasks.twist_target import Leash
 from .arm_qp import ArmQP, ArmQPBuilder, without_implied_rows
 from .base import REST_SPEED, Controller, SolveOutput
 from .exceptions import InvalidParameterError
+from .kinematics import jacobian_cond
 from .params import build_params
 from .qp_backends import make_backend, solve_soft_rows
 from .robot import Robot
@@ -62,6 +63,16 @@ class QPParams:
     """Global LM damping d = lambda^2 (default: the Day 3 lab's lambda = 0.05)."""
     lm_damping: float = 1.0
     """FrameTask LM damping mu (unitless): adds mu |W e|^2 to the diagonal."""
+    leaving_damping: float | None = None
+    """Global damping d while the arm leaves a singularity it rested at (None: the
+    robot's, ``RobotSpec.leaving_damping``; where that is None too, ``damping`` always): from a step at
+    rest whose command the slowdown's look-ahead finds leads out, for as long as the steps
+    keep leaving and each such step lowers cond (else the step is solved with ``damping``
+    and the leave ends). Leading out takes large joint motion along the singular
+    direction, which ``damping`` keeps short: the QP's step went a little deeper, the next
+    step was carried in and halted, and the arm stayed at the hard stop, halted every few
+    steps (see README, the arms section). The limits are constraints: they hold whatever
+    the damping."""
     position_cost: float = 1.0
     """FrameTask position cost [1/m]."""
     orientation_cost: float | None = None
@@ -73,9 +84,16 @@ class QPParams:
     """ConfigurationLimit gain in (0, 1]."""
 
     def __post_init__(self) -> None:
-        for name in ("damping", "lm_damping", "position_cost", "orientation_cost", "posture_cost"):
+        for name in (
+            "damping",
+            "leaving_damping",
+            "lm_damping",
+            "position_cost",
+            "orientation_cost",
+            "posture_cost",
+        ):
             value = getattr(self, name)
-            if value is None and name in ("posture_cost", "orientation_cost"):
+            if value is None and name in ("posture_cost", "orientation_cost", "leaving_damping"):
                 continue
             if not (np.isfinite(value) and value >= 0.0):
                 raise InvalidParameterError(f"QP {name} must be a finite number >= 0, got {value}")
@@ -140,6 +158,8 @@ class QPController(Controller):
             params["posture_cost"] = robot.spec.posture_cost
         if params.get("orientation_cost") is None:
             params["orientation_cost"] = robot.spec.orientation_cost
+        if params.get("leaving_damping") is None:
+            params["leaving_damping"] = robot.spec.leaving_damping
         self.params = build_params(QPParams, "QP", solver=solver, **params)
         p = self.params
         self.frame_task = mink.FrameTask(
@@ -226,6 +246,8 @@ class QPController(Controller):
         return self.params.solver
 
     def _on_reset(self) -> None:
+        self._leave_from_rest = False
+        """A leave from a singularity that began at rest is under way (``leaving_damping``)."""
         self.backend.reset()
         for limit in self.collision_limits:
             limit.reset_motion()
@@ -263,6 +285,15 @@ class QPController(Controller):
         return min(self._joint_margins(self.configuration.data.qpos).tolist()) >= (
             self.limit_tolerance
         )
+
+    def _leaves_from_rest(self) -> bool:
+        """Whether the step's command leads out of a singularity (the slowdown's look-ahead)
+        in a leave that began with the arm at rest (this step, or an unbroken run of
+        leaving steps before it).
+        """
+        at_rest = float(np.abs(self._qdot_prev).max()) < REST_SPEED
+        self._leave_from_rest = self._leaving_singularity and (at_rest or self._leave_from_rest)
+        return self._leave_from_rest
 
     def _coast_time(self) -> float:
         """Twice the time the slowest-braking joint needs at its ``a_max`` (plus its jerk
@@ -439,6 +470,16 @@ class QPController(Controller):
         T.wxyz_xyz[:4] = target.quat
         T.wxyz_xyz[4:] = target.p
         self.frame_task.transform_target_to_world = T
+        if self.params.leaving_damping is not None and self._leaves_from_rest():
+            out = self._solve_step(dt, self.params.leaving_damping)
+            if out.ok and self._cond_after(out.dq[self._arm]) <= jacobian_cond(jac):
+                return out
+            self._leave_from_rest = False  # it would go deeper: the plain step instead
+        return self._solve_step(dt, self.params.damping)
+
+    def _solve_step(self, dt: float, damping: float) -> SolveOutput:
+        """The step's QP with global damping ``damping``, and its fallbacks."""
+        self.builder.damping = damping
         qp = self.builder.build(self.configuration, dt)
         x = self._solve_qp(qp)
         if x is None and qp.G is not None:

@@ -134,6 +134,10 @@ class RobotSpec:
     max_stopping_distance: float | None = None
     """If set [rad]: joint speeds are capped so each joint can stop within this
     distance at its acceleration limit (arms whose acceleration limits are low)."""
+    leaving_damping: float | None = None
+    """QP damping while the arm leaves a singularity it rested at (``QPParams``); None:
+    the QP's ``damping`` throughout. Set where 50 random sessions of
+    ``python -m teleop.singularity_sweep`` show fewer halts with it and nothing worse."""
     orientation_cost: float = 1.0
     """QP frame-task orientation cost [1/rad] against position cost 1 [1/m]. Below 1 on
     arms with fewer than 6 joints: translations are tracked first, and orientation
@@ -234,6 +238,9 @@ ROBOTS: dict[str, RobotSpec] = {
         tcp_site="attachment_site",
         v_cartesian_max=(2.0, 2.5),
         singularity=SingularityParams(lower=80.0, hard_stop=400.0),
+        # 50 random sessions (singularity_sweep): halts 2,694 -> 2,407, 111.5 -> 92.7 s
+        # above cond 500 in 40 entries either way.
+        leaving_damping=1e-6,
         torque_servo=TorqueServo(),  # Menagerie's iiwa 14 has torque motors only
     ),
     "ur5e": RobotSpec(
@@ -282,6 +289,9 @@ ROBOTS: dict[str, RobotSpec] = {
         # 800+ and stall the random session; 50/250 keep it below 500 (max 1,158 for
         # < 0.05 s) with 0 % halted.
         singularity=SingularityParams(lower=50.0, hard_stop=250.0),
+        # 50 random sessions (singularity_sweep): halts 2,203 -> 589, 233 -> 97 s halted;
+        # 0.1 s above cond 500 either way (3 -> 4 entries).
+        leaving_damping=1e-6,
     ),
     "so_arm100": RobotSpec(
         description="The Robot Studio SO-ARM100, 5-DoF + jaw (the LeRobot arm)",

@@ -1,5 +1,8 @@
 """Direction-aware singularity slowdown (MoveIt Servo's thresholds)."""
 
+import copy
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -143,3 +146,64 @@ def test_an_arm_coasting_in_without_a_command_is_halted(ur5e):
         )
     assert coasting_in_band > 10  # the case this test is about happens
     assert max_cond < 2 * ur5e.spec.singularity.hard_stop  # 500: never past the leaving limit
+
+
+PLAIN_DAMPING = 0.05**2
+"""The QP's default damping: as ``leaving_damping``, the step is the plain rule's."""
+
+
+def _stuck_at_the_hard_stop(ur5e):
+    """UR5e, random session seed 0 under the plain rule, 153.9 s in: at rest on the hard
+    stop with the keys commanding -z, which the look-ahead finds leads out; the damped QP's
+    step went a hair deeper, the next step was carried in and halted, and so on (148 halts
+    in that session, measured)."""
+    plain = QPController(ur5e, leaving_damping=PLAIN_DAMPING)
+    plain.reset(ur5e.q_home)
+    for tick in random_session(60.0, ur5e, 0).ticks[:9241]:
+        plain.step(tick.twist if tick.fresh else None, DT)
+    return plain, np.array([0.0, 0.0, -0.15, 0.0, 0.0, 0.0])
+
+
+def test_a_command_that_leads_out_from_rest_leaves_the_hard_stop(ur5e):
+    plain, leave = _stuck_at_the_hard_stop(ur5e)
+    hard = ur5e.spec.singularity.hard_stop
+    shipped = copy.deepcopy(plain)
+    shipped.params = dataclasses.replace(plain.params, leaving_damping=ur5e.spec.leaving_damping)
+    assert shipped.params.leaving_damping < PLAIN_DAMPING  # the registry's, as shipped
+    results = {}
+    for name, ctrl in (("plain", plain), ("shipped", shipped)):
+        halts, was_halted, conds = 0, False, []
+        for _ in range(60):  # 1 s
+            r = ctrl.step(leave, DT)
+            halted = r.status is Status.HALTED_AT_SINGULARITY
+            halts += halted and not was_halted
+            was_halted = halted
+            conds.append(r.cond)
+            assert r.limit_margin >= -1e-9 and r.vel_ratio <= 1.0 + 1e-9  # limits hold
+        results[name] = halts, conds
+    halts, conds = results["plain"]
+    assert halts >= 20 and min(conds) >= hard  # stuck: halted every other step or so
+    halts, conds = results["shipped"]
+    assert halts == 0 and max(conds) <= conds[0] + 1e-6 and min(conds) < 0.97 * hard  # out
+
+
+def test_each_low_damped_leaving_step_lowers_cond(ur5e):
+    """A step solved with the low damping is kept only if it lowers cond (else the plain
+    step is taken and the leave ends)."""
+    plain, leave = _stuck_at_the_hard_stop(ur5e)
+    ctrl = copy.deepcopy(plain)
+    ctrl.params = dataclasses.replace(plain.params, leaving_damping=ur5e.spec.leaving_damping)
+    conds, low = [], []
+    for _ in range(90):
+        conds.append(ctrl.step(leave, DT).cond)  # cond where the step started
+        low.append(ctrl.builder.damping == ctrl.params.leaving_damping)  # the step it kept
+    kept_low = [i for i in range(len(conds) - 1) if low[i]]
+    assert len(kept_low) >= 10 and not all(low)  # the case this test is about
+    assert all(conds[i + 1] <= conds[i] * (1 + 1e-9) for i in kept_low)
+
+
+def test_leaving_damping_comes_from_the_registry_and_is_validated(ur5e, panda):
+    assert QPController(ur5e).params.leaving_damping == ur5e.spec.leaving_damping
+    assert QPController(panda).params.leaving_damping is None  # the plain rule
+    with pytest.raises(InvalidParameterError):
+        QPController(ur5e, leaving_damping=-1.0)
