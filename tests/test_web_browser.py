@@ -156,11 +156,7 @@ def stop_delay(log, t_release, before=None):
 def test_holding_w_moves_the_tcp_forward_and_release_stops_it(browser, app, tmp_path):
     web = app()
     page = open_page(browser, web.url)
-    before = screenshot(page)
-    for _ in range(10):  # the meshes may still be on their way
-        if dark_pixels(before) > 300:
-            break
-        before = screenshot(page)
+    before = settled_screenshot(page)
     page.keyboard.down("w")
     time.sleep(2.0)
     page.keyboard.up("w")
@@ -189,6 +185,28 @@ def test_holding_w_moves_the_tcp_forward_and_release_stops_it(browser, app, tmp_
     assert_arm_drawn_and_moved(before, after)
 
 
+def settled_screenshot(page, tries: int = 20) -> bytes:
+    """A screenshot once the arm is drawn and the view stopped changing: the meshes, and
+    then the scene's lighting, may still be on their way (a CI run under load took the
+    first shot before the floor's shading settled: the corner 4 grey levels brighter
+    than after, read as a camera move)."""
+    shot = screenshot(page)
+    for _ in range(tries):
+        time.sleep(0.2)
+        again = screenshot(page)
+        if dark_pixels(again) > 300 and corner_change(shot, again) < 0.5:
+            return again
+        shot = again
+    return shot
+
+
+def corner_change(before: bytes, after: bytes) -> float:
+    """Mean grey-level change of the floor in the lower right corner, where the arm
+    never is: any change there is the camera's (or the lighting's)."""
+    a, b = gray(before), gray(after)
+    return float(np.abs(a[700:790, 1000:1270] - b[700:790, 1000:1270]).mean())
+
+
 def gray(png: bytes) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(png)).convert("L"), float)
 
@@ -209,9 +227,7 @@ def assert_arm_drawn_and_moved(before: bytes, after: bytes) -> None:
     """Both screenshots show the arm, it moved between them, the camera did not."""
     assert dark_pixels(before) > 300 and dark_pixels(after) > 300, "the arm is not drawn"
     assert scene_change(before, after) > 500, f"the arm did not move on the page: {PAGE_CONSOLE}"
-    a, b = gray(before), gray(after)
-    corner_a, corner_b = a[700:790, 1000:1270], b[700:790, 1000:1270]
-    assert np.abs(corner_a - corner_b).mean() < 2.0, "the camera moved (W reached viser)"
+    assert corner_change(before, after) < 2.0, "the camera moved (W reached viser)"
 
 
 def test_two_keys_at_once_move_along_both_axes(browser, app):
