@@ -64,15 +64,15 @@ class QPParams:
     lm_damping: float = 1.0
     """FrameTask LM damping mu (unitless): adds mu |W e|^2 to the diagonal."""
     leaving_damping: float | None = None
-    """Global damping d while the arm leaves a singularity it rested at (None: the
-    robot's, ``RobotSpec.leaving_damping``; where that is None too, ``damping`` always): from a step at
+    """Global damping d while the arm leaves a singularity it rested at: from a step at
     rest whose command the slowdown's look-ahead finds leads out, for as long as the steps
     keep leaving and each such step lowers cond (else the step is solved with ``damping``
-    and the leave ends). Leading out takes large joint motion along the singular
-    direction, which ``damping`` keeps short: the QP's step went a little deeper, the next
-    step was carried in and halted, and the arm stayed at the hard stop, halted every few
-    steps (see README, the arms section). The limits are constraints: they hold whatever
-    the damping."""
+    and the leave ends). None: the robot's (``RobotSpec.leaving_damping``), and where that
+    is None too, ``damping`` always; pass ``damping`` itself to turn it off. Leading out
+    takes large joint motion along the singular direction, which ``damping`` keeps short:
+    the QP's step went a little deeper, the next step was carried in and halted, and the
+    arm stayed at the hard stop, halted every few steps (see README, the arms section).
+    The limits are constraints: they hold whatever the damping."""
     position_cost: float = 1.0
     """FrameTask position cost [1/m]."""
     orientation_cost: float | None = None
