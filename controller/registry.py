@@ -350,6 +350,9 @@ ROBOTS: dict[str, RobotSpec] = {
         # the Panda); 80/400 let the random session spend 4 s above 500, 60/250 none
         # (max 367).
         singularity=SingularityParams(lower=60.0, hard_stop=250.0),
+        # 50 random sessions (singularity_sweep): halts 1,501 -> 452, 78 -> 29 s halted;
+        # never above cond 500 either way.
+        leaving_damping=1e-6,
     ),
 }
 _FR3_JOINTS = tuple(f"fr3_joint{i}" for i in range(1, 8))
