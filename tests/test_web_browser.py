@@ -289,9 +289,23 @@ def test_a_stalled_control_socket_brakes_within_the_timeout(app):
     fresh = (a["fresh"] > 0.5) & stalled
     last_fresh_w = np.flatnonzero(fresh & held_mask(log, "w"))[-1]
     assert abs((wall0 + a["wall"][last_fresh_w]) - t_silent) < 0.3
-    assert stop_delay(log, a["t"][last_fresh_w], stalled) < 0.15 + 0.1 + STOP_WITHIN
+    delay = stop_delay(log, a["t"][last_fresh_w], stalled)
+    assert delay < 0.15 + 0.1 + STOP_WITHIN, _moving_ticks(log, last_fresh_w, stalled)
     assert not fresh[last_fresh_w + 15 : last_fresh_w + 60].any()  # 0.25-1 s later
     assert Status.COMMAND_TIMEOUT.value in set(a["status"][last_fresh_w : last_fresh_w + 30])
+
+
+def _moving_ticks(log, start: int, counted) -> str:
+    """The ticks after ``start`` where the TCP still moved, for the failure message (seen
+    twice in CI, 1.37-1.38 s into a 1.5 s stall, never reproduced alone or under load)."""
+    a, speed = log.arrays, tcp_speed(log)
+    rows = [
+        f"t {a['t'][i] - a['t'][start]:.3f} wall {a['wall'][i] - a['wall'][start]:.3f} "
+        f"speed {speed[i]:.4f} fresh {a['fresh'][i]:.0f} status {a['status'][i]}"
+        for i in np.flatnonzero(counted & (speed > STOP_SPEED))
+        if i > start
+    ]
+    return "TCP moving after the stall began: " + "; ".join(rows[-8:])
 
 
 def test_a_second_page_watches_and_cannot_command(browser, app):
