@@ -140,8 +140,11 @@ def held_mask(log, key):
 
 
 def tcp_speed(log):
+    """Each tick's own TCP speed [m/s]: its displacement over its step (0 on the first).
+    A central difference would give a still tick half its successor's motion."""
     a = log.arrays
-    return np.linalg.norm(np.gradient(a["tcp_pos"], a["t"], axis=0), axis=1)
+    step = np.linalg.norm(np.diff(a["tcp_pos"], axis=0), axis=1) / np.diff(a["t"])
+    return np.concatenate(([0.0], step))
 
 
 def stop_delay(log, t_release, before=None):
@@ -279,12 +282,15 @@ def test_a_stalled_control_socket_brakes_within_the_timeout(app):
         time.sleep(1.5)  # stalled: open, silent
         t_quit = time.monotonic()
         ws.send(json.dumps({"type": "action", "seq": 100, "name": "quit"}))
+        time.sleep(0.2)  # open until the quit's tick has run (else a race: see below)
     _, _, log = web.finish()
     a = log.arrays
     wall0 = log.meta["wall0_monotonic"]
     # The quit ends the stall: the tick that takes it sees a live page still holding W
-    # (that client never released it), so only the ticks before it count.
-    # (Measured once in CI: the quit's tick moved the arm again, 1.38 s after the stall.)
+    # (that client never released it) and moves the arm, so only the ticks before it
+    # count. Failed twice in CI, "moving 1.37 s into the stall": the socket closed right
+    # after the quit, and a tick that took the quit before the close moved; the speed, a
+    # central difference then, gave the tick before it half that motion.
     stalled = wall0 + a["wall"] < t_quit
     fresh = (a["fresh"] > 0.5) & stalled
     last_fresh_w = np.flatnonzero(fresh & held_mask(log, "w"))[-1]
@@ -296,8 +302,7 @@ def test_a_stalled_control_socket_brakes_within_the_timeout(app):
 
 
 def _moving_ticks(log, start: int, counted) -> str:
-    """The ticks after ``start`` where the TCP still moved, for the failure message (seen
-    twice in CI, 1.37-1.38 s into a 1.5 s stall, never reproduced alone or under load)."""
+    """The ticks after ``start`` where the TCP still moved, for the failure message."""
     a, speed = log.arrays, tcp_speed(log)
     rows = [
         f"t {a['t'][i] - a['t'][start]:.3f} wall {a['wall'][i] - a['wall'][start]:.3f} "
