@@ -101,6 +101,15 @@ class QPParams:
             raise InvalidParameterError("QP position_gain must be in (0, 1]")
 
 
+FALLBACK_COUNTERS = (
+    "fallback_solves",
+    "recovery_drops",
+    "margin_relaxations",
+    "soft_row_solves",
+    "acceleration_relaxations",
+)
+"""The counters of :class:`QPController` a step's fallbacks raise (see its attributes)."""
+
 COAST_MARGIN = 0.1
 """Time [s] added to a release's coast window (see :meth:`QPController._coast_time`)."""
 
@@ -471,10 +480,13 @@ class QPController(Controller):
         T.wxyz_xyz[4:] = target.p
         self.frame_task.transform_target_to_world = T
         if self.params.leaving_damping is not None and self._leaves_from_rest():
+            counts = [getattr(self, name) for name in FALLBACK_COUNTERS]
             out = self._solve_step(dt, self.params.leaving_damping)
             if out.ok and self._cond_after(out.dq[self._arm]) <= jacobian_cond(jac):
                 return out
             self._leave_from_rest = False  # it would go deeper: the plain step instead
+            for name, count in zip(FALLBACK_COUNTERS, counts, strict=True):
+                setattr(self, name, count)  # the discarded attempt's fallbacks never ran
         return self._solve_step(dt, self.params.damping)
 
     def _solve_step(self, dt: float, damping: float) -> SolveOutput:

@@ -6,6 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+import controller.qp
 from controller import DLSController, InvalidParameterError, QPController, Status
 from controller.singularity import SingularityParams, singularity_scale
 from teleop.scenarios import random_session
@@ -164,12 +165,18 @@ def _stuck_at_the_hard_stop(ur5e):
     return plain, np.array([0.0, 0.0, -0.15, 0.0, 0.0, 0.0])
 
 
+def _with_the_registry_rule(plain, ur5e):
+    """A copy of ``plain`` (its state too) with the registry's ``leaving_damping``."""
+    ctrl = copy.deepcopy(plain)
+    ctrl.params = dataclasses.replace(plain.params, leaving_damping=ur5e.spec.leaving_damping)
+    assert ctrl.params.leaving_damping < PLAIN_DAMPING  # the rule, as shipped
+    return ctrl
+
+
 def test_a_command_that_leads_out_from_rest_leaves_the_hard_stop(ur5e):
     plain, leave = _stuck_at_the_hard_stop(ur5e)
     hard = ur5e.spec.singularity.hard_stop
-    shipped = copy.deepcopy(plain)
-    shipped.params = dataclasses.replace(plain.params, leaving_damping=ur5e.spec.leaving_damping)
-    assert shipped.params.leaving_damping < PLAIN_DAMPING  # the registry's, as shipped
+    shipped = _with_the_registry_rule(plain, ur5e)
     results = {}
     for name, ctrl in (("plain", plain), ("shipped", shipped)):
         halts, was_halted, conds = 0, False, []
@@ -191,8 +198,7 @@ def test_each_low_damped_leaving_step_lowers_cond(ur5e):
     """A step solved with the low damping is kept only if it lowers cond (else the plain
     step is taken and the leave ends)."""
     plain, leave = _stuck_at_the_hard_stop(ur5e)
-    ctrl = copy.deepcopy(plain)
-    ctrl.params = dataclasses.replace(plain.params, leaving_damping=ur5e.spec.leaving_damping)
+    ctrl = _with_the_registry_rule(plain, ur5e)
     conds, low = [], []
     for _ in range(90):
         conds.append(ctrl.step(leave, DT).cond)  # cond where the step started
@@ -200,6 +206,27 @@ def test_each_low_damped_leaving_step_lowers_cond(ur5e):
     kept_low = [i for i in range(len(conds) - 1) if low[i]]
     assert len(kept_low) >= 10 and not all(low)  # the case this test is about
     assert all(conds[i + 1] <= conds[i] * (1 + 1e-9) for i in kept_low)
+
+
+def test_a_discarded_low_damped_attempt_counts_no_fallback(ur5e, monkeypatch):
+    """The low-damped attempt that would go deeper is thrown away: a fallback it took
+    (here made to take one) is not counted; the plain step's own are."""
+    plain, leave = _stuck_at_the_hard_stop(ur5e)
+    ctrl = _with_the_registry_rule(plain, ur5e)
+    solve_step = ctrl._solve_step
+
+    def each_attempt_drops_recovery(dt, damping):
+        ctrl.recovery_drops += 1  # as if it had fallen back
+        return solve_step(dt, damping)
+
+    monkeypatch.setattr(ctrl, "_solve_step", each_attempt_drops_recovery)
+    # cond now read as 0: every low-damped attempt counts as going deeper.
+    monkeypatch.setattr(controller.qp, "jacobian_cond", lambda jac: 0.0)
+    before = ctrl.recovery_drops
+    r = ctrl.step(leave, DT)
+    assert r.status is Status.LEAVING_SINGULARITY  # the leave from rest, attempted low
+    assert ctrl.builder.damping == PLAIN_DAMPING  # and discarded for the plain step
+    assert ctrl.recovery_drops == before + 1  # the plain step's, not the discarded one's
 
 
 def test_leaving_damping_comes_from_the_registry_and_is_validated(ur5e, panda):
