@@ -60,7 +60,9 @@ from .bench_refs import (  # noqa: E402
     RepeatedStep,
     clock_gaps,
 )
+from .bench_work import StepWork, count_steps, instruction_tail, print_work  # noqa: E402
 from .devices import DeviceCommand  # noqa: E402
+from .instruction_counter import open_counter  # noqa: E402
 from .scenarios import build_scenarios  # noqa: E402
 from .session import Session  # noqa: E402
 
@@ -185,11 +187,48 @@ def work_tail(times: np.ndarray) -> float:
 
 
 def bench_controllers(
-    robot: Robot, twists, include_reference: bool, cold: dict | None = None
+    robot: Robot,
+    twists,
+    include_reference: bool,
+    cold: dict | None = None,
+    work: dict | None = None,
 ) -> dict[str, np.ndarray]:
     """Step times [us] (rounds x steps) of every controller variant on one robot, the
     first step of each turn left out (:func:`turn_starts`; into ``cold`` if given, per
-    variant).
+    variant). With ``work`` given and the CPU's instruction counter available, each
+    variant's instructions per step into it too (:mod:`teleop.bench_work`).
+    """
+    variants = make_variants(robot, twists, include_reference)
+    out: dict[str, list[np.ndarray]] = {label: [] for label in variants}
+    for _ in range(ROUNDS):  # interleaved: machine drift hits every variant alike
+        for label, t in time_controllers(variants, twists, CHUNKS).items():
+            out[label].append(t)
+    starts = turn_starts(len(twists), CHUNKS)
+    if cold is not None:
+        cold.update({label: np.array(t)[:, starts] for label, t in out.items()})
+    if work is not None:
+        work.update(count_work(variants, twists))
+    return {label: np.delete(np.array(t), starts, axis=1) for label, t in out.items()}
+
+
+def count_work(variants: dict, twists) -> dict[str, StepWork]:
+    """Instructions per step of each variant (none where the counter is unavailable; the
+    repeated reference left out: its ``step`` also restores its state).
+    """
+    counter = open_counter()
+    if counter is None:
+        return {}
+    with counter:
+        return {
+            label: count_steps(ctrl, twists, DT, WARMUP, counter)
+            for label, ctrl in variants.items()
+            if not getattr(ctrl, "times_itself", False)
+        }
+
+
+def make_variants(robot: Robot, twists, include_reference: bool) -> dict[str, object]:
+    """The bench's controllers by label: ours, and with ``include_reference`` the
+    reference rows.
     """
     variants: dict[str, object] = {"DLS (closed form)": DLSController(robot)}
     for solver in ("daqp", "osqp", "quadprog", "proxqp"):
@@ -208,14 +247,7 @@ def bench_controllers(
         variants[NOISE] = FixedWork(robot)
         core = QPController(robot, solver="daqp", **CORE_PROBLEM)
         variants[REPEATED] = RepeatedStep(core, twists, DT, REPEATED_AT)
-    out: dict[str, list[np.ndarray]] = {label: [] for label in variants}
-    for _ in range(ROUNDS):  # interleaved: machine drift hits every variant alike
-        for label, t in time_controllers(variants, twists, CHUNKS).items():
-            out[label].append(t)
-    starts = turn_starts(len(twists), CHUNKS)
-    if cold is not None:
-        cold.update({label: np.array(t)[:, starts] for label, t in out.items()})
-    return {label: np.delete(np.array(t), starts, axis=1) for label, t in out.items()}
+    return variants
 
 
 BARE = "ref: bare closed-form DLS (the lab)"
@@ -295,8 +327,12 @@ def work_vs_drake(results: dict[str, np.ndarray]) -> dict[str, float]:
     }
 
 
-def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None:
-    """The lean-step targets, each a ratio measured in this run: met or not."""
+def print_targets(
+    results: dict[str, np.ndarray], ab_full_safety: float, work: dict[str, StepWork] | None = None
+) -> None:
+    """The lean-step targets, each a ratio measured in this run: met or not (with
+    ``work``, the tails in instructions beside the timed ones).
+    """
     med = {k: stats(v)[0] for k, v in results.items()}
     p99 = {k: stats(v)[1] for k, v in results.items()}
     print("\nTargets (ratio measured in this run; met if <= the bound):")
@@ -320,6 +356,16 @@ def print_targets(results: dict[str, np.ndarray], ab_full_safety: float) -> None
         f"{k.removeprefix('QP ')} {work_tail(results[k]):.2f}" for k in med if k.startswith("QP")
     )
     print(f"  Tail of the work alone (p99/median of each step's fastest round): {tails}.")
+    if work:
+        counted = ", ".join(
+            f"{k.removeprefix('QP ')} {instruction_tail(w):.2f}"
+            for k, w in work.items()
+            if k.startswith("QP")
+        )
+        print(
+            f"  The same in instructions (exact, no machine in it): {counted}. Where this is "
+            "under 2 and the timed one is not, the machine made the difference."
+        )
     if DRAKE in med:
         drake_work = float(np.median(fastest_round(results[DRAKE])))
         work = ", ".join(f"{k} {r:.2f}" for k, r in work_vs_drake(results).items())
@@ -601,7 +647,8 @@ def run_bench(args: argparse.Namespace) -> int:
         f"BLAS: {blas}. Metrics counted on both sides of every ratio."
     )
     cold: dict[str, np.ndarray] = {}
-    panda = bench_controllers(robot, twists, include_reference=not args.quick, cold=cold)
+    work: dict[str, StepWork] = {}
+    panda = bench_controllers(robot, twists, include_reference=not args.quick, cold=cold, work=work)
     print_table(
         f"{robot.spec.description} ({robot.n_arm} arm joints, nv {robot.model.nv}): per step "
         "incl. kinematics and metrics; QP rows without a suffix solve the core problem (frame "
@@ -610,6 +657,10 @@ def run_bench(args: argparse.Namespace) -> int:
         "DLS (closed form)",
         cold,
     )
+    if work:
+        print_work(work, panda)
+    else:
+        print("\n(Instructions per step: the CPU's counter is not available here.)")
     base = np.median(panda["DLS (closed form)"])
     tick = bench_teleop_tick(robot, twists)
     med, p99 = stats(tick)
@@ -625,7 +676,7 @@ def run_bench(args: argparse.Namespace) -> int:
     )
     if not args.quick:
         print_ab_runner(robot, bench_ab_runner(robot))
-        print_targets(panda, thr["QP daqp, full safety"])
+        print_targets(panda, thr["QP daqp, full safety"], work)
         full = float(np.median(panda["QP daqp, full safety"]))
         print_floor(collision_floor(robot, twists, DT), full, len(twists))
     if args.repeat > 1:

@@ -42,7 +42,7 @@ def test_bad_repeat_is_a_one_line_error(flags, capsys):
 def test_ctrl_c_in_a_repeat_prints_the_spread_of_the_runs_that_finished(monkeypatch, capsys):
     runs = iter([fake_run(100.0), fake_run(120.0), fake_run(110.0)])
 
-    def timed(robot, twists, include_reference, cold=None):
+    def timed(robot, twists, include_reference, cold=None, work=None):
         run = next(runs, None)
         if run is None:  # the fourth run: Ctrl-C
             raise KeyboardInterrupt
