@@ -2,7 +2,7 @@
 
 Each variant steps the bench stream once more (after its warm-up, from home) with the
 CPU's instruction counter read around every step (:mod:`teleop.instruction_counter`).
-The counts repeat exactly, so a tail here is the work's own: where the timed p99 is far
+The counts repeat (to within half a percent), so a tail here is the work's own: where the timed p99 is far
 above two medians and the count's is not, the machine made the difference; where the
 count's is too, some steps do more work (for the full-safety step: the collision rows,
 broken down by how many a step builds). The setup is frozen out of the cyclic collector
@@ -109,7 +109,7 @@ def print_work(work: dict[str, StepWork], timed: dict[str, np.ndarray]) -> None:
     print(
         "\nWork per step in instructions (the CPU's counter, user space; one pass per "
         "variant, the setup frozen out of the collector as in the teleop loop; the counts "
-        "repeat exactly, so these tails are the work's own):"
+        "repeat, so these tails are the work's own):"
     )
     print(f"  {'variant':<44}{'median k':>10}{'p99 k':>10}{'p99/med':>8}{'ns per k':>10}")
     for label, w in work.items():

@@ -4,8 +4,8 @@ A step's wall time on a shared 2-core machine moves with everything else on it
 (preemptions, caches, a neighbour's load: the bench's spinning clock loses 10-20 ms a
 second here), so a timed p99 mixes the work's own tail with the machine's. The count of
 instructions retired is the work alone: the same inputs execute the same instructions,
-run after run, on a quiet machine or a busy one (measured here: 828.3 and 827.5 k per
-full-safety step in two runs of the bench stream, 0.1 % apart). It is not time: a
+run after run, on a quiet machine or a busy one (measured here: 827.5 and 828.3 k
+instructions per full-safety step, the mean over the bench stream, in two runs). It is not time: a
 Python-heavy step retires few instructions per cycle and compiled code many (Drake's
 differential IK executes more instructions per step than this project's full-safety QP,
 and takes less time), so counts compare a step with itself, never with another
