@@ -363,7 +363,7 @@ def print_targets(
             if k.startswith("QP")
         )
         print(
-            f"  The same in instructions (exact, no machine in it): {counted}. Where this is "
+            f"  The same in instructions (counted: no machine in it): {counted}. Where this is "
             "under 2 and the timed one is not, the machine made the difference."
         )
     if DRAKE in med:
