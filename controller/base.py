@@ -179,6 +179,8 @@ class Controller(abc.ABC):
         self._sing_scale = 1.0
         self._leaving_singularity = False
         """The slowdown's look-ahead found this step's command leads out of a singularity."""
+        self._cond_now = 1.0
+        """cond(J) where this step started."""
         self._coast.reset()
         self._on_reset()
 
@@ -321,6 +323,7 @@ class Controller(abc.ABC):
             twist = self._ramp(twist, dt)
         jac, R_world_jac = self._step_jacobian()
         metrics = jacobian_metrics(jac)  # at the configuration the step starts from
+        self._cond_now = metrics.cond
         if self._underactuated:
             # Rotations this pose cannot make: dropped from the command and the backlog.
             jac_world = jac if R_world_jac is None else self.tcp_jacobian()
@@ -362,10 +365,25 @@ class Controller(abc.ABC):
             out = SolveOutput(np.zeros(self.robot.model.nv), False)
         if not (out.ok and math.isfinite(out.dq @ out.dq)):  # no NaN, no inf
             return self._hold(Status.QP_FAILED, dt, twist, clipped, t0, metrics=metrics)
+        if self._deepens_a_leave(out.dq):
+            return self._hold(Status.HALTED_AT_SINGULARITY, dt, twist, clipped, t0, metrics)
         qdot = out.dq / dt
         self.configuration.integrate_inplace(qdot, dt)
         statuses = [sing_status, *self._collision_statuses(twist, p_tcp, dt)]
         return self._result(qdot, statuses, metrics, twist, clipped, t0)
+
+    def _deepens_a_leave(self, dq: np.ndarray) -> bool:
+        """Whether this step counts as leaving a singularity, inside the slowdown band, and
+        yet its displacement ``dq`` (nv,) raises cond, with the robot's slowdown set to
+        hold such steps (``SingularityParams.hold_deepening_leaves``).
+        """
+        sing, cond = self.singularity, self._cond_now
+        return (
+            self._leaving_singularity
+            and sing.hold_deepening_leaves
+            and cond > sing.lower
+            and self._cond_after(dq[self._arm]) > cond
+        )
 
     def _ramp(self, twist: np.ndarray, dt: float) -> np.ndarray:
         """The command, its change per step bounded by the robot's ``a_cartesian_max``."""

@@ -487,7 +487,19 @@ class QPController(Controller):
             self._leave_from_rest = False  # it would go deeper: the plain step instead
             for name, count in zip(FALLBACK_COUNTERS, counts, strict=True):
                 setattr(self, name, count)  # the discarded attempt's fallbacks never ran
-        return self._solve_step(dt, self.params.damping)
+        out = self._solve_step(dt, self.params.damping)
+        if self.posture_task is not None and out.ok and self._deepens_a_leave(out.dq):
+            # The command leads out and the step goes deeper: the posture task's pull home
+            # (strong where the frame task's is weak) did it. Without that pull the step
+            # follows the command; kept only if it lowers cond (else the step holds).
+            gain, self.posture_task.gain = self.posture_task.gain, 0.0
+            try:
+                still = self._solve_step(dt, self.params.damping)
+            finally:
+                self.posture_task.gain = gain
+            if still.ok and not self._deepens_a_leave(still.dq):
+                return still
+        return out
 
     def _solve_step(self, dt: float, damping: float) -> SolveOutput:
         """The step's QP with global damping ``damping``, and its fallbacks."""

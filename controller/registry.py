@@ -219,7 +219,7 @@ ROBOTS: dict[str, RobotSpec] = {
         collision_groups=_franka_collisions(""),
         collision_meshes_only=True,
         v_cartesian_max=(1.7, 2.5),
-        singularity=SingularityParams(lower=80.0, hard_stop=400.0),
+        singularity=SingularityParams(lower=80.0, hard_stop=400.0, hold_deepening_leaves=True),
     ),
     "iiwa14": RobotSpec(
         description="KUKA LBR iiwa 14 R820, 7-DoF",
@@ -237,7 +237,7 @@ ROBOTS: dict[str, RobotSpec] = {
         ),
         tcp_site="attachment_site",
         v_cartesian_max=(2.0, 2.5),
-        singularity=SingularityParams(lower=80.0, hard_stop=400.0),
+        singularity=SingularityParams(lower=80.0, hard_stop=400.0, hold_deepening_leaves=True),
         # 50 random sessions (singularity_sweep): halts 2,694 -> 2,407, 111.5 -> 92.7 s
         # above cond 500 in 40 entries either way.
         leaving_damping=1e-6,
@@ -400,6 +400,6 @@ ROBOTS["fr3"] = RobotSpec(
     collision_groups=_franka_collisions("fr3_"),
     collision_meshes_only=True,
     v_cartesian_max=(1.7, 2.5),
-    singularity=SingularityParams(lower=80.0, hard_stop=400.0),
+    singularity=SingularityParams(lower=80.0, hard_stop=400.0, hold_deepening_leaves=True),
 )
 """Every supported arm, by its ``--robot`` name."""

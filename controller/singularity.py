@@ -59,6 +59,14 @@ class SingularityParams:
     also halts leaving motion past the relaxed threshold, and an arm that coasted there
     could never get out; here a halted arm comes to rest, and at rest nothing carries it
     in, so the leaving command moves it out)."""
+    hold_deepening_leaves: bool = False
+    """Above ``lower``, a step whose command leads out (the look-ahead) but whose solved
+    displacement raises cond is not taken: the QP first solves it again with the posture
+    task's pull toward home off, and takes that if it lowers cond; otherwise the arm holds
+    (halted). Without it such steps let a redundant arm ratchet in (measured on the
+    iiwa 14 over 50 random sessions: cond 448, 471, 496, 524 in alternate leaving and
+    halted steps, 40 entries above 500, one to cond 11 million). Off where it costs more
+    than it saves (see README, the arms section)."""
 
     def __post_init__(self) -> None:
         if not (1.0 <= self.lower < self.hard_stop and self.leaving_multiplier >= 1.0):

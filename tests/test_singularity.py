@@ -2,6 +2,7 @@
 
 import copy
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -234,3 +235,46 @@ def test_leaving_damping_comes_from_the_registry_and_is_validated(ur5e, panda):
     assert QPController(panda).params.leaving_damping is None  # the plain rule
     with pytest.raises(InvalidParameterError):
         QPController(ur5e, leaving_damping=-1.0)
+
+
+def _iiwa_ratcheting_in(iiwa14, hold: bool):
+    """The iiwa 14 in random session seed 4 at 81.6 s, under the rule before it held
+    deepening leaves: no key held, and the posture task's pull took it deeper in alternate
+    leaving and halted steps (cond 466, 481, 497, 514: it entered cond > 500 at tick 4909).
+    """
+    rule = dataclasses.replace(iiwa14.spec.singularity, hold_deepening_leaves=False)
+    ctrl = QPController(iiwa14, singularity=rule)
+    ticks = random_session(60.0, iiwa14, 4).ticks
+    for tick in ticks[:4895]:
+        ctrl.step(tick.twist if tick.fresh else None, DT)
+    ctrl.singularity = dataclasses.replace(rule, hold_deepening_leaves=hold)
+    return ctrl, ticks[4895:4955]
+
+
+@pytest.fixture(scope="module")
+def iiwa14():
+    from controller import load_robot
+
+    return load_robot("iiwa14")
+
+
+def test_a_leave_that_goes_deeper_holds_instead(iiwa14):
+    assert iiwa14.spec.singularity.hold_deepening_leaves  # as shipped
+    lower = iiwa14.spec.singularity.lower
+    results = {}
+    for hold in (False, True):
+        ctrl, ticks = _iiwa_ratcheting_in(iiwa14, hold)
+        results[hold] = [ctrl.step(t.twist if t.fresh else None, DT) for t in ticks]
+        for r in results[hold]:
+            assert r.limit_margin >= -1e-9 and r.vel_ratio <= 1.0 + 1e-9  # limits hold
+    before, after = results[False], results[True]
+    assert max(r.cond for r in before) > 500.0  # the rule before: it ratchets in
+    # With the rule, no step taken as leaving inside the band ends deeper than it began
+    # (each result's cond is where its step began: the next one's, where it ended).
+    leaving = [
+        (r.cond, nxt.cond)
+        for r, nxt in itertools.pairwise(after)
+        if r.status is Status.LEAVING_SINGULARITY and r.cond > lower
+    ]
+    assert all(end <= begin * (1 + 1e-9) for begin, end in leaving)
+    assert max(r.cond for r in after) < 500.0
