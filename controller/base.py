@@ -379,7 +379,8 @@ class Controller(abc.ABC):
         """
         sing, cond = self.singularity, self._cond_now
         return (
-            self._leaving_singularity
+            sing is not None
+            and self._leaving_singularity
             and sing.hold_deepening_leaves
             and cond > sing.lower
             and self._cond_after(dq[self._arm]) > cond

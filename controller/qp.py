@@ -480,18 +480,24 @@ class QPController(Controller):
         T.wxyz_xyz[4:] = target.p
         self.frame_task.transform_target_to_world = T
         if self.params.leaving_damping is not None and self._leaves_from_rest():
-            counts = [getattr(self, name) for name in FALLBACK_COUNTERS]
+            counts = self._fallback_counts()
             out = self._solve_step(dt, self.params.leaving_damping)
             if out.ok and self._cond_after(out.dq[self._arm]) <= jacobian_cond(jac):
                 return out
             self._leave_from_rest = False  # it would go deeper: the plain step instead
-            for name, count in zip(FALLBACK_COUNTERS, counts, strict=True):
-                setattr(self, name, count)  # the discarded attempt's fallbacks never ran
+            self._restore_fallback_counts(counts)  # the discarded attempt's never ran
+        may_hold = (  # a leave that goes deeper may be solved again or held
+            self._leaving_singularity
+            and self.singularity.hold_deepening_leaves
+            and self.posture_task is not None
+        )
+        counts = self._fallback_counts() if may_hold else []
         out = self._solve_step(dt, self.params.damping)
-        if self.posture_task is not None and out.ok and self._deepens_a_leave(out.dq):
+        if may_hold and out.ok and self._deepens_a_leave(out.dq):
             # The command leads out and the step goes deeper: the posture task's pull home
             # (strong where the frame task's is weak) did it. Without that pull the step
             # follows the command; kept only if it lowers cond (else the step holds).
+            self._restore_fallback_counts(counts)  # that step is not taken
             gain, self.posture_task.gain = self.posture_task.gain, 0.0
             try:
                 still = self._solve_step(dt, self.params.damping)
@@ -499,7 +505,17 @@ class QPController(Controller):
                 self.posture_task.gain = gain
             if still.ok and not self._deepens_a_leave(still.dq):
                 return still
+            self._restore_fallback_counts(counts)  # nor this one: the step holds
         return out
+
+    def _fallback_counts(self) -> list[int]:
+        """The fallback counters (``FALLBACK_COUNTERS``) as they stand."""
+        return [getattr(self, name) for name in FALLBACK_COUNTERS]
+
+    def _restore_fallback_counts(self, counts: list[int]) -> None:
+        """Set the fallback counters back (an attempt thrown away took no fallback)."""
+        for name, count in zip(FALLBACK_COUNTERS, counts, strict=True):
+            setattr(self, name, count)
 
     def _solve_step(self, dt: float, damping: float) -> SolveOutput:
         """The step's QP with global damping ``damping``, and its fallbacks."""

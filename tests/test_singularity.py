@@ -278,3 +278,26 @@ def test_a_leave_that_goes_deeper_holds_instead(iiwa14):
     ]
     assert all(end <= begin * (1 + 1e-9) for begin, end in leaving)
     assert max(r.cond for r in after) < 500.0
+
+
+def test_only_the_attempt_a_step_takes_counts_its_fallbacks(iiwa14, monkeypatch):
+    """A leave that goes deeper is solved again (or held): the attempts thrown away count
+    no fallback (here every attempt is made to count one)."""
+    ctrl, ticks = _iiwa_ratcheting_in(iiwa14, hold=True)
+    solve_step = ctrl._solve_step
+
+    def each_attempt_drops_recovery(dt, damping):
+        ctrl.recovery_drops += 1
+        return solve_step(dt, damping)
+
+    monkeypatch.setattr(ctrl, "_solve_step", each_attempt_drops_recovery)
+    held = 0
+    for tick in ticks:
+        before = ctrl.recovery_drops
+        r = ctrl.step(tick.twist if tick.fresh else None, DT)
+        counted = ctrl.recovery_drops - before
+        assert counted <= 1  # the step's own attempt at most
+        if r.status is Status.HALTED_AT_SINGULARITY:
+            assert counted == 0  # a held step took none of its attempts
+            held += 1
+    assert held >= 1
