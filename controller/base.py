@@ -55,6 +55,10 @@ class SolveOutput:
     """Joint displacement over the step [rad], shape (nv,)."""
     ok: bool
     """False if the solve failed (the step then falls back to braking)."""
+    deepens_a_leave: bool | None = None
+    """Whether the step goes deeper into a singularity it counts as leaving
+    (:meth:`Controller._deepens_a_leave`), where the solve has checked already; None: not
+    checked."""
 
 
 def clip_twist(
@@ -365,7 +369,10 @@ class Controller(abc.ABC):
             out = SolveOutput(np.zeros(self.robot.model.nv), False)
         if not (out.ok and math.isfinite(out.dq @ out.dq)):  # no NaN, no inf
             return self._hold(Status.QP_FAILED, dt, twist, clipped, t0, metrics=metrics)
-        if self._deepens_a_leave(out.dq):
+        deepens = out.deepens_a_leave
+        if deepens is None:
+            deepens = self._deepens_a_leave(out.dq)
+        if deepens:
             return self._hold(Status.HALTED_AT_SINGULARITY, dt, twist, clipped, t0, metrics)
         qdot = out.dq / dt
         self.configuration.integrate_inplace(qdot, dt)

@@ -483,6 +483,7 @@ class QPController(Controller):
             counts = self._fallback_counts()
             out = self._solve_step(dt, self.params.leaving_damping)
             if out.ok and self._cond_after(out.dq[self._arm]) <= jacobian_cond(jac):
+                out.deepens_a_leave = False  # it lowers cond
                 return out
             self._leave_from_rest = False  # it would go deeper: the plain step instead
             self._restore_fallback_counts(counts)  # the discarded attempt's never ran
@@ -493,7 +494,9 @@ class QPController(Controller):
         )
         counts = self._fallback_counts() if may_hold else []
         out = self._solve_step(dt, self.params.damping)
-        if may_hold and out.ok and self._deepens_a_leave(out.dq):
+        if may_hold and out.ok:
+            out.deepens_a_leave = self._deepens_a_leave(out.dq)  # checked once, here
+        if out.deepens_a_leave:
             # The command leads out and the step goes deeper: the posture task's pull home
             # (strong where the frame task's is weak) did it. Without that pull the step
             # follows the command; kept only if it lowers cond (else the step holds).
@@ -504,6 +507,7 @@ class QPController(Controller):
             finally:
                 self.posture_task.gain = gain
             if still.ok and not self._deepens_a_leave(still.dq):
+                still.deepens_a_leave = False
                 return still
             self._restore_fallback_counts(counts)  # nor this one: the step holds
         return out
