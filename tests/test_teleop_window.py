@@ -141,8 +141,11 @@ def test_keys_fly_franky_sim_and_esc_brings_the_arm_to_rest(xdisplay, tmp_path):
     Esc ends the session with the stop motion joined (the arm at rest when it exits)."""
     with FrankySim("127.0.0.17") as sim:
         time.sleep(0.2)
+        # The tracking threshold at twice the default: with the whole suite beside it,
+        # franky-sim starves behind its reference (one CI run: 0.051 rad on joint 4, the
+        # default 0.05 tripped); the fault itself is tested in test_session_tracking.
         app = App(xdisplay, tmp_path, "--robot", "fr3", "--plant", "franky", "--host",
-                  "127.0.0.17", "--no-realtime")  # fmt: skip
+                  "127.0.0.17", "--no-realtime", "--tracking-threshold", "0.1")  # fmt: skip
         sim_t0 = _sim_time(sim)
         app.xdo("keydown", "w")
         time.sleep(1.0)
