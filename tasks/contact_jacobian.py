@@ -46,6 +46,11 @@ class ContactRows:
                 self._chain[body, first : first + model.body_dofnum[ancestor]] = 1.0
                 ancestor = model.body_parentid[ancestor]
         self._root = model.body_rootid.copy()
+        roots = np.unique(self._root[1:])
+        self._single_root = int(roots[0]) if len(roots) == 1 else None
+        """The root of every moving body, where there is one (a single arm: each witness
+        point's lever arm from one centre of mass, no gather per point; a world-side
+        point's terms are zeroed by its empty chain either way)."""
 
     def rows(
         self,
@@ -62,8 +67,8 @@ class ContactRows:
         points = fromto.reshape(k, 2, 3)
         normal = points[:, 1] - points[:, 0]
         norm = np.sqrt((normal * normal).sum(axis=1))
-        small = norm < MIN_NORM
-        if small.any():
+        if norm.min() < MIN_NORM:
+            small = norm < MIN_NORM
             norm[small] = 1.0
             normal[small] = (1.0, 0.0, 0.0)
         if sign is not None:
@@ -71,7 +76,11 @@ class ContactRows:
         normal /= norm[:, None]
         # Both sides' points as 2k rows (one 2-D product each, not k stacked ones).
         n = (normal[:, None, :] * _SIDE_SIGN).reshape(2 * k, 3)  # row = side 2's - side 1's
-        r = fromto.reshape(2 * k, 3) - data.subtree_com[self._root[bodies.ravel()]]
+        if self._single_root is None:
+            centre = data.subtree_com[self._root[bodies.ravel()]]
+        else:
+            centre = data.subtree_com[self._single_root]
+        r = fromto.reshape(2 * k, 3) - centre
         weights = np.empty((2 * k, 6))  # [r x n; n], in cdof's order (angular, linear)
         weights[:, :3] = (r[:, :, None] * n[:, None, :]).reshape(2 * k, 9) @ _CROSS
         weights[:, 3:] = n
