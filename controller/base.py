@@ -135,7 +135,10 @@ class Controller(abc.ABC):
         self._a_cartesian_max = robot.spec.a_cartesian_max
         self._arm = robot.dof_sel
         self._qsel = robot.qpos_sel
-        self._scratch = None
+        self._scratch = mujoco.MjData(robot.model)
+        """The look-ahead's copy of the state (made here: the first look-ahead, as the arm
+        nears a singularity, would otherwise allocate it mid-session, 3.3 M instructions)."""
+        self._scratch_jac = np.empty((6, robot.model.nv))
         self._quat_tcp = np.empty(4)
         """Scratch: the TCP orientation at the end of a step (for its error metric)."""
         self._coast = CoastStop()
@@ -438,9 +441,6 @@ class Controller(abc.ABC):
     def _cond_after(self, dq_arm: np.ndarray) -> float:
         """Cond of the TCP Jacobian after an arm displacement (a scratch copy of the state)."""
         model = self.robot.model
-        if self._scratch is None:
-            self._scratch = mujoco.MjData(model)
-            self._scratch_jac = np.empty((6, model.nv))
         d, jac = self._scratch, self._scratch_jac
         d.qpos[:] = self.configuration.data.qpos
         d.qpos[self._qsel] += dq_arm
