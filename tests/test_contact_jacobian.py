@@ -160,53 +160,8 @@ def test_rows_match_mj_jac_across_joint_types_and_separate_roots():
     assert len({int(model.body_rootid[b]) for b in range(1, model.nbody)}) == 2
 
 
-TWO_TREES = """
-<mujoco>
-  <worldbody>
-    <geom name="floor" type="plane" size="1 1 0.1"/>
-    <body name="a1" pos="0 0 0.2"><joint type="hinge" axis="0 1 0"/>
-      <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03"/>
-      <body name="a2" pos="0.3 0 0"><joint type="hinge" axis="0 0 1"/>
-        <geom type="box" size="0.1 0.02 0.02" pos="0.1 0 0"/></body></body>
-    <body name="b1" pos="0.6 0.1 0.2"><joint type="hinge" axis="1 0 0"/>
-      <geom type="capsule" fromto="0 0 0 -0.3 0 0.1" size="0.03"/>
-      <body name="b2" pos="-0.3 0 0.1"><joint type="slide" axis="0 0 1"/>
-        <geom type="sphere" size="0.04"/></body></body>
-  </worldbody>
-</mujoco>
-"""
-
-
-def test_rows_of_several_kinematic_trees_take_each_trees_own_centre():
-    """Each tree's dof motions are about its own root's centre of mass (a single arm
-    shares one, the batch's shortcut): across two trees and the floor, mink's rows."""
-    model = mujoco.MjModel.from_xml_string(TWO_TREES)
-    data = mujoco.MjData(model)
-    rows = ContactRows(model)
-    assert rows._single_root is None and len(set(model.body_rootid[1:])) == 2
-    geoms = range(model.ngeom)
-    pairs = np.array([(g1, g2) for g1 in geoms for g2 in geoms
-                      if model.geom_bodyid[g1] < model.geom_bodyid[g2]])  # fmt: skip
-    rng = np.random.default_rng(1)
-    normal, jac1, jac2 = np.empty(3), np.empty((3, model.nv)), np.empty((3, model.nv))
-    for _ in range(10):
-        data.qpos[:] = rng.uniform(-1.0, 1.0, model.nq)
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        fromto = np.empty((len(pairs), 6))
-        for k, (g1, g2) in enumerate(pairs):
-            mujoco.mj_geomDistance(model, data, g1, g2, 10.0, fromto[k])
-        ours = rows.rows(data, model.geom_bodyid[pairs], fromto.copy())
-        theirs = np.array(
-            [
-                compute_contact_normal_jacobian(model, data, g1, g2, ft, normal, jac1, jac2)
-                for (g1, g2), ft in zip(pairs, fromto, strict=True)
-            ]
-        )
-        assert np.abs(theirs[:, 2:]).max() > 0.1  # tree b's dofs move rows
-        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12)
-
-
-def test_one_arm_shares_one_root(panda):
-    """The Panda's moving bodies hang from one root: its rows take the shortcut."""
+def test_one_arm_takes_one_centre_and_two_trees_each_their_own(panda):
+    """The Panda's moving bodies hang from one root: its rows take the one centre of
+    mass (the rows as mink's: above); the two trees above keep each their own."""
     assert ContactRows(panda.model)._single_root is not None
+    assert ContactRows(mujoco.MjModel.from_xml_string(_TWO_ROOTS))._single_root is None
