@@ -20,7 +20,6 @@ import mujoco
 import numpy as np
 from mink.limits.collision_avoidance_limit import compute_contact_normal_jacobian
 
-from .acceleration_limit import braking_speed
 from .arm import Arm
 from .contact_jacobian import ContactRows
 
@@ -188,10 +187,10 @@ class PairsInRange:
     witnesses: np.ndarray
     """(k, 6) mj_geomDistance's witness points [m], world frame (a view: valid until the
     limit measures again)."""
-    dist: np.ndarray
-    """(k,) distances [m] (negative: penetration)."""
-    h: np.ndarray
-    """(k,) bounds of the rows ``G dq <= h`` [m of normal displacement]."""
+    dist: list[float]
+    """Distances [m] (negative: penetration)."""
+    h: list[float]
+    """Bounds of the rows ``G dq <= h`` [m of normal displacement]."""
 
 
 class CollisionLimit(mink.CollisionAvoidanceLimit):
@@ -355,7 +354,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         if measured is None:
             return _NO_ROWS
         rows = self._rows(configuration.data, measured.pairs, measured.witnesses, measured.dist)
-        return mink.Constraint(G=rows, h=measured.h)
+        return mink.Constraint(G=rows, h=np.array(measured.h))
 
     def measure(self, configuration: mink.Configuration, dt: float) -> PairsInRange | None:
         """The pairs in range with their distances, witness points and bounds ``h``
@@ -410,27 +409,44 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             self.active_pairs = _NO_PAIRS
             self.min_distance = float("inf")
             return None
-        dist = np.array(distances)
         self.active_pairs = np.array(pairs, dtype=int)
         self.min_distance = min(distances)
-        gap = dist - self.minimum_distance_from_collisions
-        if self.margin_slack:
-            # Only the pairs at their margin eat into it (fading out over SLACK_BAND):
-            # slack for every pair would loosen the braking curve of pairs still
-            # approaching, and they would arrive faster than the arm can brake.
-            gap += self.margin_slack * np.clip(1.0 - gap / SLACK_BAND, 0.0, 1.0)
-        braking = braking_speed(gap, self.braking_deceleration, dt) * dt
+        return PairsInRange(
+            pairs, self._witnesses[: len(pairs)], distances, self.bounds(distances, dt)
+        )
+
+    def bounds(self, distances: list[float], dt: float) -> list[float]:
+        """The bounds ``h`` [m of normal displacement] of the rows of pairs at
+        ``distances`` [m], for a step of ``dt`` [s]: each pair closes at most ``gain`` of
+        its gap, and no faster than it can brake from (``braking_speed`` of the gap at
+        ``braking_deceleration``, the same operations on floats: for a few dozen pairs a
+        loop costs less than numpy's calls; ``tests/test_collision.py`` holds the two
+        equal, bit for bit).
+        """
+        d_min, slack, gain = self.minimum_distance_from_collisions, self.margin_slack, self.gain
+        step = self.braking_deceleration * dt  # braking_speed's: speed lost per step
+        per_step = step * dt
         # Inside the margin mink allows no further approach; first order that still lets
         # a rotating mesh creep in (its nearest vertex changes under the row), so here
         # the pair must move apart by GAIN of the deficit per step, at most
         # RECOVERY_SPEED (unless the controller had to drop that: see ``recover``).
         recovery = -RECOVERY_SPEED * dt if self.recover else 0.0
-        h = np.maximum(np.minimum(self.gain * gap, braking), recovery)
-        h += self.bound_relaxation
-        return PairsInRange(pairs, self._witnesses[: len(pairs)], dist, h)
+        relaxation = self.bound_relaxation
+        h = []
+        for distance in distances:
+            gap = distance - d_min
+            if slack:
+                # Only the pairs at their margin eat into it (fading out over SLACK_BAND):
+                # slack for every pair would loosen the braking curve of pairs still
+                # approaching, and they would arrive faster than the arm can brake.
+                gap += slack * min(max(1.0 - gap / SLACK_BAND, 0.0), 1.0)
+            m = 0.5 * (math.sqrt(1.0 + 8.0 * max(gap, 0.0) / per_step) - 1.0)
+            braking = math.floor(m) * step * dt
+            h.append(max(min(gain * gap, braking), recovery) + relaxation)
+        return h
 
     def _rows(
-        self, data: mujoco.MjData, pairs: list[int], witnesses: np.ndarray, dist: np.ndarray
+        self, data: mujoco.MjData, pairs: list[int], witnesses: np.ndarray, dist: list[float]
     ) -> np.ndarray:
         """Contact normal Jacobian rows (k, nv) of the pairs at their witness points (k, 6),
         with mink's sign (``G dq <= h`` keeps a pair at distance ``dist`` apart).
@@ -465,22 +481,21 @@ def collision_rows(
     data = configuration.data
     if len(measured) == 1:
         lim, m = measured[0]
-        return lim._rows(data, m.pairs, m.witnesses, m.dist), m.h
+        return lim._rows(data, m.pairs, m.witnesses, m.dist), np.array(m.h)
     shared = measured[0][0].contact_rows
-    total = sum(len(m.pairs) for _, m in measured)
-    h = np.concatenate([m.h for _, m in measured])
-    if total >= BATCH_MIN_PAIRS and all(lim.model is shared.model for lim, _ in measured):
+    dist = [d for _, m in measured for d in m.dist]
+    h = np.array([b for _, m in measured for b in m.h])
+    if len(dist) >= BATCH_MIN_PAIRS and all(lim.model is shared.model for lim, _ in measured):
         bodies = np.concatenate([lim._pair_bodies[lim.active_pairs] for lim, _ in measured])
         witnesses = np.concatenate([m.witnesses for _, m in measured])
-        dist = np.concatenate([m.dist for _, m in measured])
         return shared.rows(data, bodies, witnesses, _mink_sign(dist)), h
     G = np.concatenate([lim._rows(data, m.pairs, m.witnesses, m.dist) for lim, m in measured])
     return G, h
 
 
-def _mink_sign(dist: np.ndarray) -> np.ndarray:
-    """Mink's row sign: ``G dq <= h`` keeps a pair at distance ``dist`` apart."""
-    return np.where(dist >= 0, -1.0, 1.0)
+def _mink_sign(dist: list[float]) -> np.ndarray:
+    """Mink's row sign: ``G dq <= h`` keeps a pair at distance ``dist`` [m] apart."""
+    return np.array([-1.0 if d >= 0 else 1.0 for d in dist])
 
 
 def _collision_geoms(model, bodies: tuple[str, ...], meshes_only: bool) -> list[int]:

@@ -28,8 +28,6 @@ _CROSS = np.zeros((9, 3))
 """(a x b)_i = sum_jk a_j b_k eps_ijk: the outer product a b^T (flattened) times this."""
 for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
     _CROSS[3 * _j + _k, _i], _CROSS[3 * _k + _j, _i] = 1.0, -1.0
-_SIDE_SIGN = np.array([-1.0, 1.0])[None, :, None]
-"""Row = side 2's term minus side 1's."""
 
 
 class ContactRows:
@@ -75,7 +73,7 @@ class ContactRows:
             norm *= sign  # the row's sign, carried by its normal
         normal /= norm[:, None]
         # Both sides' points as 2k rows (one 2-D product each, not k stacked ones).
-        n = (normal[:, None, :] * _SIDE_SIGN).reshape(2 * k, 3)  # row = side 2's - side 1's
+        n = np.repeat(normal, 2, axis=0)
         if self._single_root is None:
             centre = data.subtree_com[self._root[bodies.ravel()]]
         else:
@@ -86,4 +84,4 @@ class ContactRows:
         weights[:, 3:] = n
         terms = (weights @ data.cdof.T).reshape(k, 2, -1)  # (k, 2, nv)
         terms *= self._chain[bodies]  # only the dofs that move each witness point
-        return terms[:, 0] + terms[:, 1]
+        return terms[:, 1] - terms[:, 0]  # side 2's minus side 1's

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from controller import QPController, Status
+from tasks.acceleration_limit import braking_speed
 from tasks.collision import (
     DETECTION_DISTANCE,
     FLOOR_MIN_DISTANCE,
@@ -248,14 +249,14 @@ def test_margin_slack_reaches_only_the_pairs_at_their_margin(panda):
     )
     floor.base_detection_distance, floor.certify = 0.6, False
     plain = floor.measure(ctrl.configuration, DT)
-    h_plain, gap = plain.h.copy(), plain.dist - FLOOR_MIN_DISTANCE
+    h_plain, gap = np.array(plain.h), np.array(plain.dist) - FLOOR_MIN_DISTANCE
     floor.margin_slack = 0.01
-    slack = floor.measure(ctrl.configuration, DT)
+    h_slack = np.array(floor.measure(ctrl.configuration, DT).h)
     floor.margin_slack = 0.0
     far, at = gap >= SLACK_BAND, gap <= 0.0
     assert far.any() and at.any(), gap
-    np.testing.assert_array_equal(slack.h[far], h_plain[far])
-    assert np.all(slack.h[at] > h_plain[at])
+    np.testing.assert_array_equal(h_slack[far], h_plain[far])
+    assert np.all(h_slack[at] > h_plain[at])
 
 
 def test_the_move_home_keeps_clear_of_collisions(panda):
@@ -389,3 +390,26 @@ def test_a_step_that_cannot_move_apart_falls_back_to_no_approach(panda):
     assert r.status is not Status.QP_FAILED
     assert ctrl.recovery_drops == 1
     assert ctrl.margin_relaxations == 0 and ctrl.acceleration_relaxations == 0
+
+
+@pytest.mark.parametrize(
+    ("slack", "recover", "relaxation"), [(0.0, True, 0.0), (0.004, False, 0.0), (0.001, True, 1e-3)]
+)
+def test_row_bounds_are_the_braking_formula_bit_for_bit(panda, slack, recover, relaxation):
+    """The bounds ``h``, a loop over floats, equal the formula in numpy with
+    ``braking_speed`` (the acceleration limit's), to the last bit: inside the margin,
+    at it, near it (the slack's band) and far out."""
+    limit = QPController(panda).collision_limits[0]
+    limit.margin_slack, limit.recover, limit.bound_relaxation = slack, recover, relaxation
+    d_min = limit.minimum_distance_from_collisions
+    rng = np.random.default_rng(0)
+    distances = [*rng.uniform(-0.01, 0.6, 300).tolist(), d_min, d_min + SLACK_BAND, 0.0, -0.0]
+    gap = np.array(distances) - d_min
+    if slack:
+        gap += slack * np.clip(1.0 - gap / SLACK_BAND, 0.0, 1.0)
+    braking = braking_speed(gap, limit.braking_deceleration, DT) * DT
+    recovery = -RECOVERY_SPEED * DT if recover else 0.0
+    expected = np.maximum(np.minimum(limit.gain * gap, braking), recovery) + relaxation
+    bounds = np.array(limit.bounds(distances, DT))
+    np.testing.assert_array_equal(bounds, expected)
+    assert (gap < 0).any() and (bounds - relaxation > 0.005).any()  # both ends of the curve
