@@ -271,6 +271,17 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """Its rows as views (a list index is cheaper than an array index)."""
         self.contact_rows = ContactRows(model)
         """Batched rows (stateless; one instance serves the limits of one robot)."""
+        self._pg_fixed: tuple[np.ndarray, np.ndarray] | None = None
+        """Where every plane of the plane-geom pairs is fixed to the world (the floor): their
+        positions and normals (z axes), the same numbers every configuration has (the
+        model's geoms are never moved at run time); None: read them every call."""
+        if self._pg_idx.size and not model.geom_bodyid[self._pg_plane].any():
+            data = mujoco.MjData(model)
+            mujoco.mj_kinematics(model, data)
+            self._pg_fixed = (
+                data.geom_xpos[self._pg_plane].copy(),
+                data.geom_xmat[self._pg_plane][:, 2::3].copy(),
+            )
 
     def geoms(self) -> np.ndarray:
         """The geoms of this limit's pairs (sorted, unique)."""
@@ -325,8 +336,12 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             bound = self._ss_rsum + margin
             parts.append(self._ss_idx[diff.sum(axis=1) <= bound * bound])
         if self._pg_idx.size:
-            normal = data.geom_xmat[self._pg_plane][:, 2::3]  # z axis: columns 2, 5, 8
-            diff = xpos[self._pg_other] - xpos[self._pg_plane]
+            if self._pg_fixed is None:
+                plane = xpos[self._pg_plane]
+                normal = data.geom_xmat[self._pg_plane][:, 2::3]  # z axis: columns 2, 5, 8
+            else:
+                plane, normal = self._pg_fixed
+            diff = xpos[self._pg_other] - plane
             diff *= normal
             parts.append(self._pg_idx[diff.sum(axis=1) <= margin + self._pg_rother])
         if len(parts) == 1:

@@ -413,3 +413,28 @@ def test_row_bounds_are_the_braking_formula_bit_for_bit(panda, slack, recover, r
     bounds = np.array(limit.bounds(distances, DT))
     np.testing.assert_array_equal(bounds, expected)
     assert (gap < 0).any() and (bounds - relaxation > 0.005).any()  # both ends of the curve
+
+
+@pytest.mark.parametrize("arm", ["panda", "ur5e", "so_arm100"])
+def test_a_floor_fixed_to_the_world_gives_the_same_survivors(arm, request):
+    """The floor's position and normal, read once, give the broadphase the survivors the
+    configuration's own numbers give, at random configurations and detection ranges."""
+    robot = request.getfixturevalue(arm)
+    ctrl = QPController(robot)
+    limits = [lim for lim in ctrl.collision_limits if lim._pg_idx.size]
+    assert limits and all(lim._pg_fixed is not None for lim in limits)
+    rng = np.random.default_rng(3)
+    kept = 0
+    for _ in range(50):
+        q = robot.q_home.copy()
+        q[robot.qpos_idx] = rng.uniform(robot.q_min, robot.q_max)
+        ctrl.configuration.update(q)
+        for lim in limits:
+            margin = rng.uniform(0.0, 0.8)
+            fixed = lim._broadphase_survivors(ctrl.configuration.data, margin)
+            lim._pg_fixed, saved = None, lim._pg_fixed
+            general = lim._broadphase_survivors(ctrl.configuration.data, margin)
+            lim._pg_fixed = saved
+            np.testing.assert_array_equal(fixed, general)
+            kept += len(fixed)
+    assert kept > 0
