@@ -142,13 +142,9 @@ def test_the_batch_over_limits_equals_each_limits_own_rows(arm, request):
     detection ranges wide enough that several limits have pairs in range."""
     robot = request.getfixturevalue(arm)
     ctrl = QPController(robot)
-    rng = np.random.default_rng(4)
     limits = ctrl.collision_limits
     both = 0
-    for _ in range(60):
-        q = robot.q_home.copy()
-        q[robot.qpos_idx] = rng.uniform(robot.q_min, robot.q_max)
-        ctrl.configuration.update(q)
+    for rng in _at_random_configurations(ctrl, seed=4, count=60):
         for limit in limits:
             limit.base_detection_distance = rng.uniform(0.05, 0.5)
             limit.reset_motion()
@@ -423,12 +419,8 @@ def test_a_floor_fixed_to_the_world_gives_the_same_survivors(arm, request):
     ctrl = QPController(robot)
     limits = [lim for lim in ctrl.collision_limits if lim._pg_idx.size]
     assert limits and all(lim._pg_fixed is not None for lim in limits)
-    rng = np.random.default_rng(3)
     kept = 0
-    for _ in range(50):
-        q = robot.q_home.copy()
-        q[robot.qpos_idx] = rng.uniform(robot.q_min, robot.q_max)
-        ctrl.configuration.update(q)
+    for rng in _at_random_configurations(ctrl, seed=3, count=50):
         for lim in limits:
             margin = rng.uniform(0.0, 0.8)
             fixed = lim._broadphase_survivors(ctrl.configuration.data, margin)
@@ -438,3 +430,15 @@ def test_a_floor_fixed_to_the_world_gives_the_same_survivors(arm, request):
             np.testing.assert_array_equal(fixed, general)
             kept += len(fixed)
     assert kept > 0
+
+
+def _at_random_configurations(ctrl: QPController, seed: int, count: int):
+    """Put ``ctrl`` at ``count`` random arm configurations within the joint limits in
+    turn, yielding the generator (the draws after each configuration are the test's)."""
+    robot = ctrl.robot
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        q = robot.q_home.copy()
+        q[robot.qpos_idx] = rng.uniform(robot.q_min, robot.q_max)
+        ctrl.configuration.update(q)
+        yield rng
