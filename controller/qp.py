@@ -46,7 +46,6 @@ from tasks.twist_target import Leash
 from .arm_qp import ArmQP, ArmQPBuilder, without_implied_rows
 from .base import REST_SPEED, Controller, SolveOutput
 from .exceptions import InvalidParameterError
-from .kinematics import jacobian_cond
 from .params import build_params
 from .qp_backends import make_backend, solve_soft_rows
 from .robot import Robot
@@ -482,7 +481,7 @@ class QPController(Controller):
         if self.params.leaving_damping is not None and self._leaves_from_rest():
             counts = self._fallback_counts()
             out = self._solve_step(dt, self.params.leaving_damping)
-            if out.ok and self._cond_after(out.dq[self._arm]) <= jacobian_cond(jac):
+            if out.ok and self._cond_after(out.dq[self._arm]) <= self._cond_now:
                 out.deepens_a_leave = False  # it lowers cond
                 return out
             self._leave_from_rest = False  # it would go deeper: the plain step instead

@@ -7,7 +7,6 @@ import itertools
 import numpy as np
 import pytest
 
-import controller.qp
 from controller import DLSController, InvalidParameterError, QPController, Status
 from controller.singularity import SingularityParams, singularity_scale
 from teleop.scenarios import random_session
@@ -218,11 +217,11 @@ def test_a_discarded_low_damped_attempt_counts_no_fallback(ur5e, monkeypatch):
 
     def each_attempt_drops_recovery(dt, damping):
         ctrl.recovery_drops += 1  # as if it had fallen back
+        if damping == ctrl.params.leaving_damping:
+            ctrl._cond_now = 0.0  # cond now read as 0: the attempt counts as going deeper
         return solve_step(dt, damping)
 
     monkeypatch.setattr(ctrl, "_solve_step", each_attempt_drops_recovery)
-    # cond now read as 0: every low-damped attempt counts as going deeper.
-    monkeypatch.setattr(controller.qp, "jacobian_cond", lambda jac: 0.0)
     before = ctrl.recovery_drops
     r = ctrl.step(leave, DT)
     assert r.status is Status.LEAVING_SINGULARITY  # the leave from rest, attempted low
