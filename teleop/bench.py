@@ -368,9 +368,9 @@ def print_targets(
         )
     if DRAKE in med:
         drake_work = float(np.median(fastest_round(results[DRAKE])))
-        work = ", ".join(f"{k} {r:.2f}" for k, r in work_vs_drake(results).items())
+        vs_drake = ", ".join(f"{k} {r:.2f}" for k, r in work_vs_drake(results).items())
         print(
-            f"  Medians of the work alone, x Drake's ({drake_work:.0f} us): {work}. A full-safety "
+            f"  Medians of the work alone, x Drake's ({drake_work:.0f} us): {vs_drake}. A full-safety "
             "step's cost is bimodal (steps that evaluate a collision limit or look ahead at a "
             "singularity cost 10-50 us more than the rest), so its raw median, near the edge of "
             "the cheaper mode, moves with the machine's noise more than the others."
