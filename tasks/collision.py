@@ -447,7 +447,10 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         # RECOVERY_SPEED (unless the controller had to drop that: see ``recover``).
         recovery = -RECOVERY_SPEED * dt if self.recover else 0.0
         relaxation = self.bound_relaxation
+        sqrt, floor = math.sqrt, math.floor
         h = []
+        # Comparisons, not min() and max(): one builtin call costs more instructions than
+        # the rest of the formula (the same results: max(a, b) is a unless b > a).
         for distance in distances:
             gap = distance - d_min
             if slack:
@@ -455,9 +458,14 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
                 # slack for every pair would loosen the braking curve of pairs still
                 # approaching, and they would arrive faster than the arm can brake.
                 gap += slack * min(max(1.0 - gap / SLACK_BAND, 0.0), 1.0)
-            m = 0.5 * (math.sqrt(1.0 + 8.0 * max(gap, 0.0) / per_step) - 1.0)
-            braking = math.floor(m) * step * dt
-            h.append(max(min(gain * gap, braking), recovery) + relaxation)
+            m = 0.5 * (sqrt(1.0 + 8.0 * (0.0 if 0.0 > gap else gap) / per_step) - 1.0)
+            braking = floor(m) * step * dt
+            bound = gain * gap
+            if braking < bound:
+                bound = braking
+            if recovery > bound:
+                bound = recovery
+            h.append(bound + relaxation)
         return h
 
     def _rows(
