@@ -217,7 +217,12 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     fastest on their second (on the Panda the floor, or the slow upper links, against
     the hand). While the bound stays at or above the detection distance, no pair can be
     in range: the step returns no rows without a broadphase or a distance query, the
-    same rows a full evaluation would return.
+    same rows a full evaluation would return. The same per pair: each evaluation leaves a
+    lower bound on every pair's distance (the distance measured, or the broadphase's
+    margin for a pair it drops), lowered with the limit's bound; while pairs are in range,
+    a step measures only the pairs whose own bound is within the detection distance, in
+    the broadphase's order, without a broadphase (a superset of the pairs in range: the
+    same rows).
 
     Rows: mink's ``compute_contact_normal_jacobian`` for a few pairs in range; from
     ``BATCH_MIN_PAIRS`` on (a fast arm widens the detection range to every pair) the
@@ -252,6 +257,11 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
     """Evaluations skipped by a certificate."""
     _bound: float = -math.inf
     """Lower bound on the smallest pair distance at the current configuration [m]."""
+    _travel: float = 0.0
+    """How far any pair distance can have shrunk since the bounds were last unknown [m]
+    (the steps' closing bounds, summed)."""
+    _keys_known: bool = False
+    """Whether every pair's ``_pair_keys`` entry is known (an evaluation since then)."""
     _seen: tuple[int, int] = (-1, -1)
     """(epoch, updates) of the motion estimate when the bound was last brought forward."""
     _speed: float = 0.0
@@ -269,6 +279,13 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """mj_geomDistance's witness points, one row per pair in range."""
         self._witness_rows = list(self._witnesses)
         """Its rows as views (a list index is cheaper than an array index)."""
+        self._pair_keys = [-math.inf] * len(self.geom_id_pairs)
+        """Per pair: a lower bound on its distance when last evaluated, plus ``_travel``
+        then [m]; minus ``_travel`` now, a lower bound on its distance now."""
+        self._broadphase_order = np.concatenate(
+            [self._keep_idx, self._ss_idx, self._pg_idx]
+        ).tolist()
+        """Every pair, in the order the broadphase returns its survivors."""
         self.contact_rows = ContactRows(model)
         """Batched rows (stateless; one instance serves the limits of one robot)."""
         self._pg_fixed: tuple[np.ndarray, np.ndarray] | None = None
@@ -316,9 +333,15 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         seen = (self.motion.epoch, self.motion.updates)
         if seen == (self._seen[0], self._seen[1] + 1):
             self._bound -= self._closing * dt
+            self._travel += self._closing * dt
         elif seen != self._seen:
-            self._bound = -math.inf
+            self._forget_bounds()
         self._seen = seen
+
+    def _forget_bounds(self) -> None:
+        self._bound = -math.inf
+        self._travel = 0.0
+        self._keys_known = False
 
     def _broadphase_survivors(self, data: mujoco.MjData, margin: float | None = None) -> np.ndarray:
         """The broadphase of mink's limit (bounding spheres, planes by signed distance;
@@ -352,7 +375,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """Forget the previous geom positions (after a jump in configuration)."""
         if self.motion is not None:
             self.motion.reset()
-        self._bound = -math.inf
+        self._forget_bounds()
 
     def compute_qp_inequalities(
         self, configuration: mink.Configuration, dt: float
@@ -392,16 +415,28 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         nearest = reach  # a pair the broadphase drops at this margin is farther
         out_of_range = distmax - 1e-12
         geom_id_pairs = self.geom_id_pairs
-        # Where pairs were in range last time, mink's survivors first: the pairs only the
+        # Where pairs were in range last time, the pairs that can be in range first: the pairs only the
         # certificate's reach keeps are farther than any pair in range (the nearest in
         # range is the bound then) and need measuring only if none is. Otherwise all at
         # once (one broadphase). The same rows and bound either way.
         first = distmax if self.active_pairs.size else reach
-        near = self._broadphase_survivors(data, first).tolist()
+        keys, travel = self._pair_keys, self._travel
+        if first < reach and self._keys_known:
+            # Pairs in range last time: the pairs whose own bound is below the detection
+            # distance, in the broadphase's order, instead of a broadphase (a superset
+            # of the pairs in range: the same rows).
+            below = distmax + travel + DISTANCE_TOLERANCE
+            near = [idx for idx in self._broadphase_order if keys[idx] < below]
+        else:
+            near = self._broadphase_survivors(data, first).tolist()
+            # Every pair the broadphase drops is farther than ``first``.
+            keys[:] = [first + travel] * len(keys)
+            self._keys_known = True
         for idx in near:
             geom1, geom2 = geom_id_pairs[idx]
             # Exact below ``reach`` (bit-identical to a query capped at distmax), else reach.
             dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, witnesses[len(pairs)])
+            keys[idx] = dist + travel
             if dist < nearest:
                 nearest = dist
             if dist >= out_of_range:
@@ -410,15 +445,15 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             pairs.append(idx)
         if not pairs and first < reach:  # the certificate's pairs, for the bound alone
             farther = self._broadphase_survivors(data, reach)
-            if len(farther) > len(near):
-                measured = set(near)
-                for idx in farther.tolist():
-                    if idx in measured:
-                        continue
-                    geom1, geom2 = geom_id_pairs[idx]
-                    dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, None)
-                    if dist < nearest:
-                        nearest = dist
+            measured = set(near)
+            for idx in farther.tolist():
+                if idx in measured:
+                    continue
+                geom1, geom2 = geom_id_pairs[idx]
+                dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, None)
+                keys[idx] = dist + travel
+                if dist < nearest:
+                    nearest = dist
         self._bound = nearest
         if not pairs:
             self.active_pairs = _NO_PAIRS

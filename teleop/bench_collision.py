@@ -51,7 +51,7 @@ def _time(fn) -> float:
 
 def _force_evaluation(limits: list[CollisionLimit]) -> None:
     for limit in limits:
-        limit._bound = -np.inf  # no certificate: measure every pair
+        limit._bound = -np.inf  # no certificate: measure the pairs as the step does
 
 
 def _mujoco_queries(limits: list[CollisionLimit], data: mujoco.MjData):

@@ -181,6 +181,62 @@ def test_certified_skips_change_nothing(panda, scenario):
     assert all(limit.skipped == 0 for limit in reference.collision_limits)
 
 
+@pytest.mark.parametrize("scenario", ["floor", "random"])
+def test_in_range_the_pairs_own_bounds_replace_the_broadphase(panda, monkeypatch, scenario):
+    """While a limit's pairs stay in range, a step measures only the pairs whose own bound
+    (the last distance, lowered by the motion since) is within the detection range, with
+    no broadphase: the same steps, bit for bit, as evaluating every pair every step."""
+    twists = [t.twist for t in build_scenarios(60.0, panda)[scenario]().ticks][:3000]
+    certified, reference = QPController(panda), QPController(panda)
+    for limit in reference.collision_limits:
+        limit.certify = False
+    broadphases = dict.fromkeys(certified.collision_limits, 0)
+    broadphase = CollisionLimit._broadphase_survivors
+
+    def counted(limit, *args):
+        if limit in broadphases:
+            broadphases[limit] += 1
+        return broadphase(limit, *args)
+
+    monkeypatch.setattr(CollisionLimit, "_broadphase_survivors", counted)
+    stayed = 0
+    for twist in twists:
+        before = {limit: limit.active_pairs.size for limit in broadphases}
+        counts = dict(broadphases)
+        a, b = certified.step(twist, DT), reference.step(twist, DT)
+        assert np.array_equal(a.q, b.q) and a.status == b.status
+        for limit in broadphases:
+            if before[limit] and limit.active_pairs.size:
+                stayed += 1
+                assert broadphases[limit] == counts[limit]
+    assert stayed > 20
+
+
+@pytest.mark.parametrize("scenario", ["floor", "random"])
+def test_every_pairs_own_bound_is_below_its_distance(panda, scenario):
+    """Each pair's own bound, brought forward to the configuration a step starts from, is
+    at most the pair's distance there (measured for every pair), once known."""
+    twists = [t.twist for t in build_scenarios(60.0, panda)[scenario]().ticks][:1500]
+    ctrl = QPController(panda)
+    model, data = panda.model, ctrl.configuration.data
+    checked, tight = 0, 0
+    for twist in twists:
+        for limit in ctrl.collision_limits:
+            # What the step's evaluation does first (once per configuration).
+            limit._update_detection_distance(ctrl.configuration, DT)
+            limit._bring_bound_forward(DT)
+            if not limit._keys_known:
+                continue
+            for key, (g1, g2) in zip(limit._pair_keys, limit.geom_id_pairs, strict=True):
+                distance = mujoco.mj_geomDistance(model, data, g1, g2, 10.0, None)
+                bound = key - limit._travel
+                assert bound <= distance + 1e-9, (bound, distance)
+                checked += 1
+                tight += bound > distance - 0.01
+        ctrl.step(twist, DT)
+    assert checked > 1000 and tight > 100
+
+
 def test_a_reset_voids_the_certificate(panda):
     """After skipping in free space, a jump to just above the floor is evaluated at once
     (the certificate does not survive a reset of the configuration)."""
