@@ -414,7 +414,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         distances, pairs = [], []
         nearest = reach  # a pair the broadphase drops at this margin is farther
         out_of_range = distmax - 1e-12
-        geom_id_pairs = self.geom_id_pairs
+        geom_id_pairs, geom_distance = self.geom_id_pairs, mujoco.mj_geomDistance
         # Where pairs were in range last time, the pairs that can be in range first: the pairs only the
         # certificate's reach keeps are farther than any pair in range (the nearest in
         # range is the bound then) and need measuring only if none is. Otherwise all at
@@ -435,7 +435,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         for idx in near:
             geom1, geom2 = geom_id_pairs[idx]
             # Exact below ``reach`` (bit-identical to a query capped at distmax), else reach.
-            dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, witnesses[len(pairs)])
+            dist = geom_distance(model, data, geom1, geom2, reach, witnesses[len(pairs)])
             keys[idx] = dist + travel
             if dist < nearest:
                 nearest = dist
@@ -521,7 +521,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
                 for idx, fromto in zip(pairs, witnesses, strict=True)
             ]
         )
-        rows *= sign[:, None]
+        rows *= np.reshape(sign, (-1, 1))
         return rows
 
 
@@ -551,8 +551,12 @@ def collision_rows(
     return G, h
 
 
-def _mink_sign(dist: list[float]) -> np.ndarray:
-    """Mink's row sign: ``G dq <= h`` keeps a pair at distance ``dist`` [m] apart."""
+def _mink_sign(dist: list[float]) -> np.ndarray | float:
+    """Mink's row sign: ``G dq <= h`` keeps a pair at distance ``dist`` [m] apart (one
+    number for all rows where no pair penetrates, the usual case).
+    """
+    if min(dist) >= 0:
+        return -1.0
     return np.array([-1.0 if d >= 0 else 1.0 for d in dist])
 
 

@@ -55,11 +55,12 @@ class ContactRows:
         data: mujoco.MjData,
         bodies: np.ndarray,
         fromto: np.ndarray,
-        sign: np.ndarray | None = None,
+        sign: np.ndarray | float | None = None,
     ) -> np.ndarray:
         """(k, nv) rows for witness points ``fromto`` (k, 6): ``p1 = fromto[:, :3]`` on a
         geom of body ``bodies[:, 0]``, ``p2 = fromto[:, 3:]`` on one of ``bodies[:, 1]``;
-        each row times ``sign`` (k,) if given. ``data`` must hold ``mj_comPos``'s results.
+        each row times ``sign`` (k,) or one number, if given. ``data`` must hold
+        ``mj_comPos``'s results.
         """
         k = len(fromto)
         points = fromto.reshape(k, 2, 3)
@@ -73,15 +74,15 @@ class ContactRows:
             norm *= sign  # the row's sign, carried by its normal
         normal /= norm[:, None]
         # Both sides' points as 2k rows (one 2-D product each, not k stacked ones).
-        n = np.repeat(normal, 2, axis=0)
+        weights = np.empty((2 * k, 6))  # [r x n; n], in cdof's order (angular, linear)
+        weights.reshape(k, 2, 6)[:, :, 3:] = normal[:, None, :]  # each normal twice
+        n = weights[:, 3:]
         if self._single_root is None:
             centre = data.subtree_com[self._root[bodies.ravel()]]
         else:
             centre = data.subtree_com[self._single_root]
         r = fromto.reshape(2 * k, 3) - centre
-        weights = np.empty((2 * k, 6))  # [r x n; n], in cdof's order (angular, linear)
         weights[:, :3] = (r[:, :, None] * n[:, None, :]).reshape(2 * k, 9) @ _CROSS
-        weights[:, 3:] = n
         terms = (weights @ data.cdof.T).reshape(k, 2, -1)  # (k, 2, nv)
         terms *= self._chain[bodies]  # only the dofs that move each witness point
         return terms[:, 1] - terms[:, 0]  # side 2's minus side 1's

@@ -6,6 +6,7 @@ import pytest
 from controller import QPController, Status
 from tasks.acceleration_limit import braking_speed
 from tasks.collision import (
+    BATCH_MIN_PAIRS,
     DETECTION_DISTANCE,
     FLOOR_MIN_DISTANCE,
     RECOVERY_SPEED,
@@ -91,6 +92,35 @@ def test_limit_works_in_displacement_units(panda):
     assert np.all(h <= floor_limit.gain * gap + 1e-12)
     assert np.all(h >= 0.0)
     assert floor_limit.min_distance == pytest.approx(gap.min() + FLOOR_MIN_DISTANCE)
+
+
+@pytest.mark.parametrize("detection", [0.02, 0.3])
+def test_rows_of_penetrating_pairs_carry_minks_sign(panda, detection):
+    """A pair inside its geoms (negative distance) gets mink's opposite row sign, beside
+    pairs that do not penetrate, in one limit's rows (a few pairs: mink's own; more:
+    batched) and in the rows of all limits at once."""
+    ctrl = QPController(panda)
+    conf = ctrl.configuration
+    for limit in ctrl.collision_limits:
+        limit.certify, limit.base_detection_distance = False, detection
+    mixed = {True: 0, False: 0}  # by batched or not
+    for _ in _at_random_configurations(ctrl, seed=5, count=300):
+        ctrl.collision_limits[0].reset_motion()  # no speed: the detection distance set
+        stacked = []
+        for limit in ctrl.collision_limits:
+            measured = limit.measure(conf, DT)
+            if measured is None:
+                continue
+            G_mink, _ = mink.CollisionAvoidanceLimit.compute_qp_inequalities(limit, conf, DT)
+            G = limit.compute_qp_inequalities(conf, DT).G
+            np.testing.assert_allclose(G, G_mink[limit.active_pairs], rtol=0, atol=1e-12)
+            stacked.append(G_mink[limit.active_pairs])
+            if min(measured.dist) < 0 <= max(measured.dist):
+                mixed[len(measured.dist) >= BATCH_MIN_PAIRS] += 1
+        if stacked:
+            G_all, _ = collision_rows(ctrl.collision_limits, conf, DT)
+            np.testing.assert_allclose(G_all, np.vstack(stacked), rtol=0, atol=1e-12)
+    assert mixed[detection > 0.1] > 5, mixed
 
 
 def test_the_shared_motion_estimate_equals_each_limits_own(panda):
