@@ -339,6 +339,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         self._seen = seen
 
     def _forget_bounds(self) -> None:
+        """Make the limit's bound and every pair's unknown (the next evaluation is full)."""
         self._bound = -math.inf
         self._travel = 0.0
         self._keys_known = False
@@ -415,10 +416,10 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         nearest = reach  # a pair the broadphase drops at this margin is farther
         out_of_range = distmax - 1e-12
         geom_id_pairs, geom_distance = self.geom_id_pairs, mujoco.mj_geomDistance
-        # Where pairs were in range last time, the pairs that can be in range first: the pairs only the
-        # certificate's reach keeps are farther than any pair in range (the nearest in
-        # range is the bound then) and need measuring only if none is. Otherwise all at
-        # once (one broadphase). The same rows and bound either way.
+        # Where pairs were in range last time, the pairs that can be in range first: the
+        # pairs only the certificate's reach keeps are farther than any pair in range (the
+        # nearest in range is the bound then) and need measuring only if none is.
+        # Otherwise all at once (one broadphase). The same rows and bound either way.
         first = distmax if self.active_pairs.size else reach
         keys, travel = self._pair_keys, self._travel
         if first < reach and self._keys_known:
