@@ -136,9 +136,9 @@ def _sim_time(sim) -> float:
     return float(sim_time[-1]) if len(sim_time) else 0.0
 
 
-def test_keys_fly_franky_sim_and_esc_brings_the_arm_to_rest(xdisplay, tmp_path):
-    """The keyboard in the viewer flying the FR3 on franky-sim: W moves the arm along x,
-    Esc ends the session with the stop motion joined (the arm at rest when it exits)."""
+def _fly_franky_sim(xdisplay, tmp_path):
+    """Hold W on the FR3 flying franky-sim, then Esc with W still held: (exit code, stdout,
+    stderr, the app, franky-sim's wall times and joint velocities, the exit's wall time)."""
     with FrankySim("127.0.0.17") as sim:
         time.sleep(0.2)
         # The tracking threshold at twice the default: with the whole suite beside it,
@@ -157,6 +157,20 @@ def test_keys_fly_franky_sim_and_esc_brings_the_arm_to_rest(xdisplay, tmp_path):
         exited = time.monotonic()
         app.xdo("keyup", "w", check=False)
         wall, _, _, dq = sim.recording.arrays()
+    return code, out, err, app, wall, dq, exited
+
+
+def test_keys_fly_franky_sim_and_esc_brings_the_arm_to_rest(xdisplay, tmp_path):
+    """The keyboard in the viewer flying the FR3 on franky-sim: W moves the arm along x,
+    Esc ends the session with the stop motion joined (the arm at rest when it exits)."""
+    code, out, err, app, wall, dq, exited = _fly_franky_sim(xdisplay, tmp_path)
+    if code != 0 and "lost the connection" in err:
+        # franky-sim runs in this process at about a quarter of real time beside the
+        # software-GL viewer; one CI run (the suite on two busy cores) starved it until
+        # libfranka dropped the connection ("Net Exception"), which the app reported as it
+        # should (one line, exit 3). Such a run says nothing about the keys: fly once more.
+        (tmp_path / "again").mkdir()
+        code, out, err, app, wall, dq, exited = _fly_franky_sim(xdisplay, tmp_path / "again")
     assert code == 0 and "Session ended: esc" in out, err
     log = load_log(app.log)
     assert log.meta["plant"] == "franky"
