@@ -332,8 +332,9 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """
         seen = (self.motion.epoch, self.motion.updates)
         if seen == (self._seen[0], self._seen[1] + 1):
-            self._bound -= self._closing * dt
-            self._travel += self._closing * dt
+            shrink = self._closing * dt
+            self._bound -= shrink
+            self._travel += shrink
         elif seen != self._seen:
             self._forget_bounds()
         self._seen = seen
@@ -451,7 +452,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
                 if idx in measured:
                     continue
                 geom1, geom2 = geom_id_pairs[idx]
-                dist = mujoco.mj_geomDistance(model, data, geom1, geom2, reach, None)
+                dist = geom_distance(model, data, geom1, geom2, reach, None)
                 keys[idx] = dist + travel
                 if dist < nearest:
                     nearest = dist
