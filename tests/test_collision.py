@@ -191,31 +191,14 @@ def test_the_batch_over_limits_equals_each_limits_own_rows(arm, request):
 
 
 @pytest.mark.parametrize("scenario", ["stretch", "floor", "random"])
-def test_certified_skips_change_nothing(panda, scenario):
-    """Steps certified out of range skip the broadphase and distance queries: the same
-    steps, bit for bit, as evaluating every step, through approaches to the floor and
-    the self-collision pairs (rows do occur), and most evaluations skipped in free space.
+def test_certified_skips_change_nothing(panda, monkeypatch, scenario):
+    """Steps certified out of range skip the broadphase and distance queries, and while a
+    limit's pairs stay in range a step measures only the pairs whose own bound (the last
+    distance, lowered by the motion since) is within range, with no broadphase: the same
+    steps, bit for bit, as evaluating every pair every step, through approaches to the
+    floor and the self-collision pairs (rows do occur), and most evaluations skipped in
+    free space.
     """
-    twists = [t.twist for t in build_scenarios(60.0, panda)[scenario]().ticks][:3000]
-    certified, reference = QPController(panda), QPController(panda)
-    for limit in reference.collision_limits:
-        limit.certify = False
-    rows = 0
-    for twist in twists:
-        a, b = certified.step(twist, 1 / 60), reference.step(twist, 1 / 60)
-        assert np.array_equal(a.q, b.q) and a.status == b.status
-        rows += sum(len(limit.active_pairs) for limit in certified.collision_limits)
-    assert rows > 0
-    skipped = sum(limit.skipped for limit in certified.collision_limits)
-    assert skipped > (0.1 if scenario == "floor" else 0.3) * 2 * len(twists)
-    assert all(limit.skipped == 0 for limit in reference.collision_limits)
-
-
-@pytest.mark.parametrize("scenario", ["floor", "random"])
-def test_in_range_the_pairs_own_bounds_replace_the_broadphase(panda, monkeypatch, scenario):
-    """While a limit's pairs stay in range, a step measures only the pairs whose own bound
-    (the last distance, lowered by the motion since) is within the detection range, with
-    no broadphase: the same steps, bit for bit, as evaluating every pair every step."""
     twists = [t.twist for t in build_scenarios(60.0, panda)[scenario]().ticks][:3000]
     certified, reference = QPController(panda), QPController(panda)
     for limit in reference.collision_limits:
@@ -229,17 +212,21 @@ def test_in_range_the_pairs_own_bounds_replace_the_broadphase(panda, monkeypatch
         return broadphase(limit, *args)
 
     monkeypatch.setattr(CollisionLimit, "_broadphase_survivors", counted)
-    stayed = 0
+    rows = stayed = 0
     for twist in twists:
         before = {limit: limit.active_pairs.size for limit in broadphases}
         counts = dict(broadphases)
         a, b = certified.step(twist, DT), reference.step(twist, DT)
         assert np.array_equal(a.q, b.q) and a.status == b.status
+        rows += sum(len(limit.active_pairs) for limit in certified.collision_limits)
         for limit in broadphases:
             if before[limit] and limit.active_pairs.size:
                 stayed += 1
-                assert broadphases[limit] == counts[limit]
-    assert stayed > 20
+                assert broadphases[limit] == counts[limit]  # no broadphase while in range
+    assert rows > 0 and stayed > 20, stayed
+    skipped = sum(limit.skipped for limit in certified.collision_limits)
+    assert skipped > (0.1 if scenario == "floor" else 0.3) * 2 * len(twists)
+    assert all(limit.skipped == 0 for limit in reference.collision_limits)
 
 
 @pytest.mark.parametrize("scenario", ["floor", "random"])
