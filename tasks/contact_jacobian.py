@@ -24,10 +24,12 @@ MIN_NORM = mujoco.mjMINVAL
 """Below this witness-point separation the normal is (1, 0, 0), as ``mju_normalize3``."""
 
 
-_CROSS = np.zeros((9, 3))
-"""(a x b)_i = sum_jk a_j b_k eps_ijk: the outer product a b^T (flattened) times this."""
+_CROSS_T = np.zeros((3, 9))
+"""(a x b)_i = sum_jk a_j b_k eps_ijk: this times the outer product a b^T (flattened).
+Two of each row's nine terms are +-1 times a product and the rest exact zeros, so the
+result is the cross product's own ``a_j b_k - a_k b_j``, rounded once."""
 for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-    _CROSS[3 * _j + _k, _i], _CROSS[3 * _k + _j, _i] = 1.0, -1.0
+    _CROSS_T[_i, 3 * _j + _k], _CROSS_T[_i, 3 * _k + _j] = 1.0, -1.0
 
 
 class ContactRows:
@@ -62,27 +64,31 @@ class ContactRows:
         each row times ``sign`` (k,) or one number, if given. ``data`` must hold
         ``mj_comPos``'s results.
         """
+        # Coordinates as rows, points as columns (xyz x side x pair): every numpy call
+        # runs over all points at once instead of 3 numbers at a time.
         k = len(fromto)
-        points = fromto.reshape(k, 2, 3)
-        normal = points[:, 1] - points[:, 0]
-        norm = np.sqrt((normal * normal).sum(axis=1))
-        if norm.min() < MIN_NORM:
+        points = np.empty((6, k))
+        points[...] = fromto.T  # p1's xyz, then p2's
+        normal = points[3:] - points[:3]  # (3, k)
+        norm = np.sqrt(np.add.reduce(normal * normal, axis=0))
+        if np.minimum.reduce(norm) < MIN_NORM:
             small = norm < MIN_NORM
             norm[small] = 1.0
-            normal[small] = (1.0, 0.0, 0.0)
+            normal[:, small] = ((1.0,), (0.0,), (0.0,))
         if sign is not None:
             norm *= sign  # the row's sign, carried by its normal
-        normal /= norm[:, None]
-        # Both sides' points as 2k rows (one 2-D product each, not k stacked ones).
-        weights = np.empty((2 * k, 6))  # [r x n; n], in cdof's order (angular, linear)
-        weights.reshape(k, 2, 6)[:, :, 3:] = normal[:, None, :]  # each normal twice
-        n = weights[:, 3:]
+        normal /= norm
+        # Both sides' points as 2k columns (side 1's k, then side 2's): one 2-D product.
+        weights = np.empty((6, 2, k))  # [r x n; n], in cdof's order (angular, linear)
+        weights[3:] = normal[:, None, :]  # each normal twice
         if self._single_root is None:
-            centre = data.subtree_com[self._root[bodies.ravel()]]
+            centre = data.subtree_com[self._root[bodies.T]].transpose(2, 0, 1)
         else:
-            centre = data.subtree_com[self._single_root]
-        r = fromto.reshape(2 * k, 3) - centre
-        weights[:, :3] = (r[:, :, None] * n[:, None, :]).reshape(2 * k, 9) @ _CROSS
-        terms = (weights @ data.cdof.T).reshape(k, 2, -1)  # (k, 2, nv)
-        terms *= self._chain[bodies]  # only the dofs that move each witness point
-        return terms[:, 1] - terms[:, 0]  # side 2's minus side 1's
+            centre = data.subtree_com[self._single_root][:, None, None]
+        r = np.subtract(points.reshape(2, 3, k).transpose(1, 0, 2), centre, out=np.empty((3, 2, k)))
+        weights = weights.reshape(6, 2 * k)
+        outer = r.reshape(3, 1, 2 * k) * weights[None, 3:]  # r_i n_j: (3, 3, 2k)
+        np.matmul(_CROSS_T, outer.reshape(9, 2 * k), out=weights[:3])
+        terms = (weights.T @ data.cdof.T).reshape(2, k, -1)  # (2, k, nv)
+        terms *= self._chain.take(bodies.T, axis=0)  # only the dofs that move each point
+        return terms[1] - terms[0]  # side 2's minus side 1's
