@@ -287,7 +287,9 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         ).tolist()
         """Every pair, in the order the broadphase returns its survivors."""
         self.contact_rows = ContactRows(model)
-        """Batched rows (stateless; one instance serves the limits of one robot)."""
+        """Batched rows (one instance serves the limits of one robot: ``share_contact_rows``)."""
+        self._pair_numbers = self._register_pairs()
+        """Per pair: its number among ``contact_rows``' registered pairs."""
         self._pg_fixed: tuple[np.ndarray, np.ndarray] | None = None
         """Where every plane of the plane-geom pairs is fixed to the world (the floor): their
         positions and normals (z axes), the same numbers every configuration has (the
@@ -299,6 +301,17 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
                 data.geom_xpos[self._pg_plane].copy(),
                 data.geom_xmat[self._pg_plane][:, 2::3].copy(),
             )
+
+    def _register_pairs(self) -> list[int]:
+        first = self.contact_rows.add_pairs(self._pair_bodies)
+        return list(range(first, first + len(self._pair_bodies)))
+
+    def share_contact_rows(self, rows: ContactRows) -> None:
+        """Build this limit's batched rows with ``rows`` (shared by the limits of one
+        robot, so that :func:`collision_rows` builds theirs in one batch).
+        """
+        self.contact_rows = rows
+        self._pair_numbers = self._register_pairs()
 
     def geoms(self) -> np.ndarray:
         """The geoms of this limit's pairs (sorted, unique)."""
@@ -513,7 +526,8 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """
         sign = _mink_sign(dist)
         if len(pairs) >= BATCH_MIN_PAIRS:
-            return self.contact_rows.rows(data, self._pair_bodies[pairs], witnesses, sign)
+            numbers = self._pair_numbers
+            return self.contact_rows.pair_rows(data, [numbers[i] for i in pairs], witnesses, sign)
         model, normal, jac1, jac2 = self.model, self._normal, self._jac1, self._jac2
         rows = np.array(
             [
@@ -531,9 +545,9 @@ def collision_rows(
     limits: list[CollisionLimit], configuration: mink.Configuration, dt: float
 ) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
     """``G dq <= h`` of several limits (None, None: no pair in range): the rows each
-    limit's ``compute_qp_inequalities`` returns, stacked, with the rows of limits on one
-    model built in one batch (:class:`ContactRows`) once they reach ``BATCH_MIN_PAIRS``
-    together.
+    limit's ``compute_qp_inequalities`` returns, stacked, with the rows of limits sharing
+    one :class:`ContactRows` (``share_contact_rows``) built in one batch once they reach
+    ``BATCH_MIN_PAIRS`` together.
     """
     measured = [(lim, m) for lim in limits if (m := lim.measure(configuration, dt)) is not None]
     if not measured:
@@ -543,12 +557,16 @@ def collision_rows(
         lim, m = measured[0]
         return lim._rows(data, m.pairs, m.witnesses, m.dist), np.array(m.h)
     shared = measured[0][0].contact_rows
-    dist = [d for _, m in measured for d in m.dist]
-    h = np.array([b for _, m in measured for b in m.h])
-    if len(dist) >= BATCH_MIN_PAIRS and all(lim.model is shared.model for lim, _ in measured):
-        bodies = np.concatenate([lim._pair_bodies[lim.active_pairs] for lim, _ in measured])
+    dist, h, numbers = [], [], []
+    for lim, m in measured:
+        dist += m.dist
+        h += m.h
+        pair_numbers = lim._pair_numbers
+        numbers += [pair_numbers[i] for i in m.pairs]
+    h = np.array(h)
+    if len(dist) >= BATCH_MIN_PAIRS and all(lim.contact_rows is shared for lim, _ in measured):
         witnesses = np.concatenate([m.witnesses for _, m in measured])
-        return shared.rows(data, bodies, witnesses, _mink_sign(dist)), h
+        return shared.pair_rows(data, numbers, witnesses, _mink_sign(dist)), h
     G = np.concatenate([lim._rows(data, m.pairs, m.witnesses, m.dist) for lim, m in measured])
     return G, h
 
@@ -606,5 +624,5 @@ def make_collision_limits(
     for limit in limits:
         limit.braking_deceleration = braking_deceleration
         limit.register_motion(motion)
-        limit.contact_rows = rows
+        limit.share_contact_rows(rows)
     return limits

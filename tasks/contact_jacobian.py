@@ -51,6 +51,20 @@ class ContactRows:
         """The root of every moving body, where there is one (a single arm: each witness
         point's lever arm from one centre of mass, no gather per point; a world-side
         point's terms are zeroed by its empty chain either way)."""
+        self._pair_chains = np.zeros((2, 0, model.nv))
+        """Per registered pair (:meth:`add_pairs`): its two bodies' rows of ``_chain``."""
+        self._pair_roots = np.zeros((2, 0), dtype=int)
+        """Per registered pair: its two bodies' roots."""
+
+    def add_pairs(self, bodies: np.ndarray) -> int:
+        """Register pairs of bodies (n, 2) for :meth:`pair_rows`; returns the number the
+        first of them has there (the others follow in order).
+        """
+        bodies = np.asarray(bodies, dtype=int).reshape(-1, 2)
+        first = self._pair_chains.shape[1]
+        self._pair_chains = np.concatenate([self._pair_chains, self._chain[bodies.T]], axis=1)
+        self._pair_roots = np.concatenate([self._pair_roots, self._root[bodies.T]], axis=1)
+        return first
 
     def rows(
         self,
@@ -64,6 +78,33 @@ class ContactRows:
         each row times ``sign`` (k,) or one number, if given. ``data`` must hold
         ``mj_comPos``'s results.
         """
+        bodies = bodies.T
+        return self._rows(data, self._chain.take(bodies, axis=0), self._root[bodies], fromto, sign)
+
+    def pair_rows(
+        self,
+        data: mujoco.MjData,
+        pairs: list[int],
+        fromto: np.ndarray,
+        sign: np.ndarray | float | None = None,
+    ) -> np.ndarray:
+        """:meth:`rows` of registered pairs (their numbers from :meth:`add_pairs`), without
+        gathering their bodies each call.
+        """
+        chains = self._pair_chains.take(pairs, axis=1)
+        if self._single_root is not None:
+            return self._rows(data, chains, None, fromto, sign)
+        return self._rows(data, chains, self._pair_roots.take(pairs, axis=1), fromto, sign)
+
+    def _rows(
+        self,
+        data: mujoco.MjData,
+        chains: np.ndarray,
+        roots: np.ndarray | None,
+        fromto: np.ndarray,
+        sign: np.ndarray | float | None,
+    ) -> np.ndarray:
+        """The rows, given each point's row of ``_chain`` (2, k, nv) and root (2, k)."""
         # Coordinates as rows, points as columns (xyz x side x pair): every numpy call
         # runs over all points at once instead of 3 numbers at a time.
         k = len(fromto)
@@ -82,7 +123,7 @@ class ContactRows:
         weights = np.empty((6, 2, k))  # [r x n; n], in cdof's order (angular, linear)
         weights[3:] = normal[:, None, :]  # each normal twice
         if self._single_root is None:
-            centre = data.subtree_com[self._root[bodies.T]].transpose(2, 0, 1)
+            centre = data.subtree_com[roots].transpose(2, 0, 1)
         else:
             centre = data.subtree_com[self._single_root][:, None, None]
         r = np.subtract(points.reshape(2, 3, k).transpose(1, 0, 2), centre, out=np.empty((3, 2, k)))
@@ -90,5 +131,5 @@ class ContactRows:
         outer = r.reshape(3, 1, 2 * k) * weights[None, 3:]  # r_i n_j: (3, 3, 2k)
         np.matmul(_CROSS_T, outer.reshape(9, 2 * k), out=weights[:3])
         terms = (weights.T @ data.cdof.T).reshape(2, k, -1)  # (2, k, nv)
-        terms *= self._chain.take(bodies.T, axis=0)  # only the dofs that move each point
+        terms *= chains  # only the dofs that move each point
         return terms[1] - terms[0]  # side 2's minus side 1's

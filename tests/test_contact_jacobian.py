@@ -136,13 +136,17 @@ _TWO_ROOTS = """
 def test_rows_match_mj_jac_across_joint_types_and_separate_roots():
     """Hinge, ball, slide and free joints, a body with no joint of its own, two kinematic
     trees (each with its own root centre of mass) and the world: the rows built from the
-    dof motions equal n^T (J(p2) - J(p1)) from mj_jac."""
+    dof motions equal n^T (J(p2) - J(p1)) from mj_jac; the same rows for pairs registered
+    in two sets (as two limits do) and asked for by number, a few in any order."""
     model = mujoco.MjModel.from_xml_string(_TWO_ROOTS)
     data = mujoco.MjData(model)
     rng = np.random.default_rng(1)
     geoms = list(range(model.ngeom))
     pairs = np.array([(g1, g2) for g1 in geoms for g2 in geoms if g1 < g2])
     rows = ContactRows(model)
+    half = len(pairs) // 2
+    assert rows.add_pairs(model.geom_bodyid[pairs[:half]]) == 0
+    assert rows.add_pairs(model.geom_bodyid[pairs[half:]]) == half
     for _ in range(5):
         data.qpos[:] = rng.normal(size=model.nq)
         mujoco.mj_normalizeQuat(model, data.qpos)
@@ -151,6 +155,9 @@ def test_rows_match_mj_jac_across_joint_types_and_separate_roots():
         fromto = rng.normal(size=(len(pairs), 6))
         bodies = model.geom_bodyid[pairs]
         ours = rows.rows(data, bodies, fromto.copy())
+        pick = rng.permutation(len(pairs))[:7]
+        by_number = rows.pair_rows(data, pick.tolist(), fromto[pick])
+        np.testing.assert_array_equal(by_number, ours[pick])
         jac1, jac2 = np.empty((3, model.nv)), np.empty((3, model.nv))
         for k, ((b1, b2), ft) in enumerate(zip(bodies, fromto, strict=True)):
             mujoco.mj_jac(model, data, jac1, None, ft[:3], b1)
