@@ -99,7 +99,7 @@ class GeomMotion:
         n = len(self.geoms)
         # Two state buffers (this step's, last step's) with their column views made once.
         self._buffers = [np.empty((n, 12)) for _ in range(2)]
-        self._views = [(b, b[:, :3], b[:, 3:]) for b in self._buffers]
+        self._make_views()
         self._current = 0
         self._xmat = np.empty((n, 9))
         self._change = np.empty((n, 12))
@@ -122,6 +122,14 @@ class GeomMotion:
         self._speeds: list[float] = []
         self._speeds_dt: float | None = None
         """The step ``_speeds`` were computed for (None: not since the last update)."""
+
+    def _make_views(self) -> None:
+        self._views = [(b, b[:, :3], b[:, 3:]) for b in self._buffers]
+
+    def __setstate__(self, state: dict) -> None:
+        # copy.deepcopy and pickle copy a view as a fresh array: make the views again.
+        self.__dict__.update(state)
+        self._make_views()
 
     def reset(self) -> None:
         """Forget the previous positions (after a jump in configuration)."""
@@ -277,8 +285,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """Per pair: the bodies of its two geoms."""
         self._witnesses = np.empty((len(self.geom_id_pairs), 6))
         """mj_geomDistance's witness points, one row per pair in range."""
-        self._witness_rows = list(self._witnesses)
-        """Its rows as views (a list index is cheaper than an array index)."""
+        self._make_views()
         self._pair_keys = [-math.inf] * len(self.geom_id_pairs)
         """Per pair: a lower bound on its distance when last evaluated, plus ``_travel``
         then [m]; minus ``_travel`` now, a lower bound on its distance now."""
@@ -301,6 +308,15 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
                 data.geom_xpos[self._pg_plane].copy(),
                 data.geom_xmat[self._pg_plane][:, 2::3].copy(),
             )
+
+    def _make_views(self) -> None:
+        self._witness_rows = list(self._witnesses)
+        """The witness points' rows as views (a list index is cheaper than an array's)."""
+
+    def __setstate__(self, state: dict) -> None:
+        # copy.deepcopy and pickle copy a view as a fresh array: make the views again.
+        self.__dict__.update(state)
+        self._make_views()
 
     def _register_pairs(self) -> list[int]:
         first = self.contact_rows.add_pairs(self._pair_bodies)

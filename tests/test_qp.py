@@ -1,3 +1,5 @@
+import copy
+
 import mink
 import numpy as np
 import pytest
@@ -8,6 +10,7 @@ from controller import DLSController, InvalidParameterError, QPController, Statu
 from controller.arm_qp import ArmQP
 from controller.qp_backends import DaqpBackend, OsqpBackend, QPBackend, solve_soft_rows
 from tasks.acceleration_limit import brake
+from tasks.collision import collision_rows
 from teleop.bench import stream
 
 DT = 1 / 60
@@ -278,3 +281,30 @@ def test_a_conflict_no_margin_resolves_brakes_within_a_max(panda):
         prev = qdot
     assert ctrl.soft_row_solves > 0
     assert ctrl.acceleration_relaxations == 0
+
+
+def test_a_deep_copy_steps_as_the_original(panda):
+    """``copy.deepcopy`` of a controller mid-stream (the singularity tests compare rules
+    that way) steps exactly as the original: the same joints, statuses and collision
+    pairs in range, through the stretch's collision rows and look-ahead. Cached views of
+    a buffer (numpy copies a view as a fresh array) must be made again: without that the
+    copy's geom motion stood still and its certificate skipped pairs in range."""
+    ctrl = QPController(panda)
+    twists = stream(panda)
+    for twist in twists[:540]:
+        ctrl.step(twist, 1 / 60)
+    twin = copy.deepcopy(ctrl)
+    rows = 0
+    for twist in twists[540:620]:
+        a, b = ctrl.step(twist, 1 / 60), twin.step(twist, 1 / 60)
+        assert np.array_equal(ctrl.q, twin.q) and a.status is b.status
+        pairs = [lim.active_pairs.tolist() for lim in ctrl.collision_limits]
+        assert pairs == [lim.active_pairs.tolist() for lim in twin.collision_limits]
+        G, h = collision_rows(ctrl.collision_limits, ctrl.configuration, 1 / 60)
+        G_twin, h_twin = collision_rows(twin.collision_limits, twin.configuration, 1 / 60)
+        if G is None:
+            assert G_twin is None
+            continue
+        assert np.array_equal(G, G_twin) and np.array_equal(h, h_twin)
+        rows += len(G)
+    assert rows > 100  # the rows were there to lose
