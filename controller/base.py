@@ -139,6 +139,7 @@ class Controller(abc.ABC):
         """The look-ahead's copy of the state (made here: the first look-ahead, as the arm
         nears a singularity, would otherwise allocate it mid-session, 3.3 M instructions)."""
         self._scratch_jac = np.empty((6, robot.model.nv))
+        self._make_views()
         self._quat_tcp = np.empty(4)
         """Scratch: the TCP orientation at the end of a step (for its error metric)."""
         self._coast = CoastStop()
@@ -438,16 +439,33 @@ class Controller(abc.ABC):
         """Arm displacement [rad] before the arm can be at rest: one step by default."""
         return self._qdot_prev * dt
 
+    def _make_views(self) -> None:
+        """The look-ahead's views of its scratch state, made once (each attribute access
+        or slice makes a new one, about 1 k instructions).
+        """
+        self._scratch_qpos = self._scratch.qpos
+        self._scratch_qpos_arm = (
+            self._scratch_qpos[self._qsel] if isinstance(self._qsel, slice) else None
+        )
+        self._scratch_jacp, self._scratch_jacr = self._scratch_jac[:3], self._scratch_jac[3:]
+
+    def __setstate__(self, state: dict) -> None:
+        # copy.deepcopy and pickle copy a view as a fresh array: make the views again.
+        self.__dict__.update(state)
+        self._make_views()
+
     def _cond_after(self, dq_arm: np.ndarray) -> float:
         """Cond of the TCP Jacobian after an arm displacement (a scratch copy of the state)."""
-        model = self.robot.model
-        d, jac = self._scratch, self._scratch_jac
-        d.qpos[:] = self.configuration.data.qpos
-        d.qpos[self._qsel] += dq_arm
+        model, d, qpos = self.robot.model, self._scratch, self._scratch_qpos
+        np.copyto(qpos, self.configuration.data.qpos)
+        if self._scratch_qpos_arm is None:
+            qpos[self._qsel] += dq_arm
+        else:
+            self._scratch_qpos_arm += dq_arm
         mujoco.mj_kinematics(model, d)
         mujoco.mj_comPos(model, d)
-        mujoco.mj_jacSite(model, d, jac[:3], jac[3:], self.robot.tcp_site_id)
-        return jacobian_cond(jac[:, self._arm])
+        mujoco.mj_jacSite(model, d, self._scratch_jacp, self._scratch_jacr, self.robot.tcp_site_id)
+        return jacobian_cond(self._scratch_jac[:, self._arm])
 
     def _collision_statuses(
         self, twist: np.ndarray, p_before: np.ndarray, dt: float
