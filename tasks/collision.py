@@ -543,7 +543,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         sign = _mink_sign(dist)
         if len(pairs) >= BATCH_MIN_PAIRS:
             numbers = self._pair_numbers
-            return self.contact_rows.pair_rows(data, [numbers[i] for i in pairs], witnesses, sign)
+            return self.contact_rows.rows(data, [numbers[i] for i in pairs], witnesses, sign)
         model, normal, jac1, jac2 = self.model, self._normal, self._jac1, self._jac2
         rows = np.array(
             [
@@ -573,16 +573,15 @@ def collision_rows(
         lim, m = measured[0]
         return lim._rows(data, m.pairs, m.witnesses, m.dist), np.array(m.h)
     shared = measured[0][0].contact_rows
-    dist, h, numbers = [], [], []
-    for lim, m in measured:
+    dist, h = [], []
+    for _, m in measured:
         dist += m.dist
         h += m.h
-        pair_numbers = lim._pair_numbers
-        numbers += [pair_numbers[i] for i in m.pairs]
     h = np.array(h)
     if len(dist) >= BATCH_MIN_PAIRS and all(lim.contact_rows is shared for lim, _ in measured):
+        numbers = [lim._pair_numbers[i] for lim, m in measured for i in m.pairs]
         witnesses = np.concatenate([m.witnesses for _, m in measured])
-        return shared.pair_rows(data, numbers, witnesses, _mink_sign(dist)), h
+        return shared.rows(data, numbers, witnesses, _mink_sign(dist)), h
     G = np.concatenate([lim._rows(data, m.pairs, m.witnesses, m.dist) for lim, m in measured])
     return G, h
 

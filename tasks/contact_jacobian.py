@@ -57,7 +57,7 @@ class ContactRows:
         """Per registered pair: its two bodies' roots."""
 
     def add_pairs(self, bodies: np.ndarray) -> int:
-        """Register pairs of bodies (n, 2) for :meth:`pair_rows`; returns the number the
+        """Register pairs of bodies (n, 2) for :meth:`rows`; returns the number the
         first of them has there (the others follow in order).
         """
         bodies = np.asarray(bodies, dtype=int).reshape(-1, 2)
@@ -69,42 +69,15 @@ class ContactRows:
     def rows(
         self,
         data: mujoco.MjData,
-        bodies: np.ndarray,
-        fromto: np.ndarray,
-        sign: np.ndarray | float | None = None,
-    ) -> np.ndarray:
-        """(k, nv) rows for witness points ``fromto`` (k, 6): ``p1 = fromto[:, :3]`` on a
-        geom of body ``bodies[:, 0]``, ``p2 = fromto[:, 3:]`` on one of ``bodies[:, 1]``;
-        each row times ``sign`` (k,) or one number, if given. ``data`` must hold
-        ``mj_comPos``'s results.
-        """
-        bodies = bodies.T
-        return self._rows(data, self._chain.take(bodies, axis=0), self._root[bodies], fromto, sign)
-
-    def pair_rows(
-        self,
-        data: mujoco.MjData,
         pairs: list[int],
         fromto: np.ndarray,
         sign: np.ndarray | float | None = None,
     ) -> np.ndarray:
-        """:meth:`rows` of registered pairs (their numbers from :meth:`add_pairs`), without
-        gathering their bodies each call.
+        """(k, nv) rows of registered pairs (their numbers from :meth:`add_pairs`) at
+        witness points ``fromto`` (k, 6): ``p1 = fromto[:, :3]`` on the pair's first body,
+        ``p2 = fromto[:, 3:]`` on its second; each row times ``sign`` (k,) or one number,
+        if given. ``data`` must hold ``mj_comPos``'s results.
         """
-        chains = self._pair_chains.take(pairs, axis=1)
-        if self._single_root is not None:
-            return self._rows(data, chains, None, fromto, sign)
-        return self._rows(data, chains, self._pair_roots.take(pairs, axis=1), fromto, sign)
-
-    def _rows(
-        self,
-        data: mujoco.MjData,
-        chains: np.ndarray,
-        roots: np.ndarray | None,
-        fromto: np.ndarray,
-        sign: np.ndarray | float | None,
-    ) -> np.ndarray:
-        """The rows, given each point's row of ``_chain`` (2, k, nv) and root (2, k)."""
         # Coordinates as rows, points as columns (xyz x side x pair): every numpy call
         # runs over all points at once instead of 3 numbers at a time.
         k = len(fromto)
@@ -123,6 +96,7 @@ class ContactRows:
         weights = np.empty((6, 2, k))  # [r x n; n], in cdof's order (angular, linear)
         weights[3:] = normal[:, None, :]  # each normal twice
         if self._single_root is None:
+            roots = self._pair_roots.take(pairs, axis=1)  # (2, k)
             centre = data.subtree_com[roots].transpose(2, 0, 1)
         else:
             centre = data.subtree_com[self._single_root][:, None, None]
@@ -131,5 +105,5 @@ class ContactRows:
         outer = r.reshape(3, 1, 2 * k) * weights[None, 3:]  # r_i n_j: (3, 3, 2k)
         np.matmul(_CROSS_T, outer.reshape(9, 2 * k), out=weights[:3])
         terms = (weights.T @ data.cdof.T).reshape(2, k, -1)  # (2, k, nv)
-        terms *= chains  # only the dofs that move each point
+        terms *= self._pair_chains.take(pairs, axis=1)  # only the dofs moving each point
         return terms[1] - terms[0]  # side 2's minus side 1's

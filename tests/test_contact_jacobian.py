@@ -11,6 +11,13 @@ from tasks.contact_jacobian import ContactRows
 from teleop.bench import stream
 
 
+def _batch_rows(model, data, bodies, fromto):
+    """The batch's rows of pairs of ``bodies`` (k, 2), registered with a fresh batch."""
+    rows = ContactRows(model)
+    first = rows.add_pairs(bodies)
+    return rows.rows(data, list(range(first, first + len(bodies))), fromto)
+
+
 def _pairs_and_witnesses(limit, data):
     pairs = np.array(limit.geom_id_pairs, dtype=int)
     fromto = np.empty((len(pairs), 6))
@@ -38,7 +45,7 @@ def test_rows_equal_minks_on_random_configurations(arm, request):
         for limit in ctrl.collision_limits:
             pairs, fromto, _ = _pairs_and_witnesses(limit, data)
             bodies = model.geom_bodyid[pairs]
-            ours = ContactRows(model).rows(data, bodies, fromto.copy())
+            ours = _batch_rows(model, data, bodies, fromto.copy())
             theirs = np.array(
                 [
                     compute_contact_normal_jacobian(model, data, g1, g2, ft, normal, jac1, jac2)
@@ -60,7 +67,7 @@ def test_coincident_witness_points_take_minks_normal(panda):
     point = data.geom_xpos[g2].copy()
     fromto = np.concatenate([point, point])[None, :]
     bodies = model.geom_bodyid[[[g1, g2]]]
-    ours = ContactRows(model).rows(data, bodies, fromto.copy())
+    ours = _batch_rows(model, data, bodies, fromto.copy())
     normal, jac1, jac2 = np.empty(3), np.empty((3, model.nv)), np.empty((3, model.nv))
     theirs = compute_contact_normal_jacobian(model, data, g1, g2, fromto[0], normal, jac1, jac2)
     np.testing.assert_allclose(ours[0], theirs, atol=1e-12)
@@ -136,8 +143,8 @@ _TWO_ROOTS = """
 def test_rows_match_mj_jac_across_joint_types_and_separate_roots():
     """Hinge, ball, slide and free joints, a body with no joint of its own, two kinematic
     trees (each with its own root centre of mass) and the world: the rows built from the
-    dof motions equal n^T (J(p2) - J(p1)) from mj_jac; the same rows for pairs registered
-    in two sets (as two limits do) and asked for by number, a few in any order."""
+    dof motions equal n^T (J(p2) - J(p1)) from mj_jac, for pairs registered in two sets
+    (as two limits do); a few asked for in any order take the same rows."""
     model = mujoco.MjModel.from_xml_string(_TWO_ROOTS)
     data = mujoco.MjData(model)
     rng = np.random.default_rng(1)
@@ -154,10 +161,9 @@ def test_rows_match_mj_jac_across_joint_types_and_separate_roots():
         mujoco.mj_comPos(model, data)
         fromto = rng.normal(size=(len(pairs), 6))
         bodies = model.geom_bodyid[pairs]
-        ours = rows.rows(data, bodies, fromto.copy())
+        ours = rows.rows(data, list(range(len(pairs))), fromto.copy())
         pick = rng.permutation(len(pairs))[:7]
-        by_number = rows.pair_rows(data, pick.tolist(), fromto[pick])
-        np.testing.assert_array_equal(by_number, ours[pick])
+        np.testing.assert_array_equal(rows.rows(data, pick.tolist(), fromto[pick]), ours[pick])
         jac1, jac2 = np.empty((3, model.nv)), np.empty((3, model.nv))
         for k, ((b1, b2), ft) in enumerate(zip(bodies, fromto, strict=True)):
             mujoco.mj_jac(model, data, jac1, None, ft[:3], b1)
