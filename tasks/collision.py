@@ -22,6 +22,7 @@ from mink.limits.collision_avoidance_limit import compute_contact_normal_jacobia
 
 from .arm import Arm
 from .contact_jacobian import ContactRows
+from .jit import compiled, mj_geomDistance
 
 
 @dataclass(frozen=True)
@@ -190,15 +191,15 @@ class GeomMotion:
 class PairsInRange:
     """What a limit measured for its pairs in range (one entry per pair)."""
 
-    pairs: list[int]
+    pairs: np.ndarray
     """Indices into the limit's ``geom_id_pairs``."""
     witnesses: np.ndarray
     """(k, 6) mj_geomDistance's witness points [m], world frame (a view: valid until the
     limit measures again)."""
-    dist: list[float]
+    dist: np.ndarray
     """Distances [m] (negative: penetration)."""
-    h: list[float]
-    """Bounds of the rows ``G dq <= h`` [m of normal displacement]."""
+    h: np.ndarray
+    """(k,) bounds of the rows ``G dq <= h`` [m of normal displacement]."""
 
 
 class CollisionLimit(mink.CollisionAvoidanceLimit):
@@ -283,15 +284,20 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             -1, 2
         )
         """Per pair: the bodies of its two geoms."""
-        self._witnesses = np.empty((len(self.geom_id_pairs), 6))
+        n_pairs = len(self.geom_id_pairs)
+        self._geom_pairs = np.array(self.geom_id_pairs, dtype=np.int32).reshape(-1, 2)
+        """Per pair: its two geoms (C ints, for the compiled queries)."""
+        self._witnesses = np.empty((n_pairs, 6))
         """mj_geomDistance's witness points, one row per pair in range."""
+        self._distances = np.empty(n_pairs)
+        """The distances [m] of the pairs in range, in the order of ``_in_range``."""
+        self._in_range = np.empty(n_pairs, dtype=np.intp)
+        """The pairs in range (indices into ``geom_id_pairs``)."""
         self._make_views()
-        self._pair_keys = [-math.inf] * len(self.geom_id_pairs)
+        self._pair_keys = np.full(n_pairs, -math.inf)
         """Per pair: a lower bound on its distance when last evaluated, plus ``_travel``
         then [m]; minus ``_travel`` now, a lower bound on its distance now."""
-        self._broadphase_order = np.concatenate(
-            [self._keep_idx, self._ss_idx, self._pg_idx]
-        ).tolist()
+        self._broadphase_order = np.concatenate([self._keep_idx, self._ss_idx, self._pg_idx])
         """Every pair, in the order the broadphase returns its survivors."""
         self.contact_rows = ContactRows(model)
         """Batched rows (one instance serves the limits of one robot: ``share_contact_rows``)."""
@@ -310,17 +316,20 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             )
 
     def _make_views(self) -> None:
-        self._witness_rows = list(self._witnesses)
-        """The witness points' rows as views (a list index is cheaper than an array's)."""
+        self._model_address = self.model._address
+        """The structs' addresses for the compiled queries (a copy's are its own)."""
+        self._witness_address = self._witnesses.ctypes.data
+        self._data_seen: mujoco.MjData | None = None
+        self._data_address = 0
 
     def __setstate__(self, state: dict) -> None:
-        # copy.deepcopy and pickle copy a view as a fresh array: make the views again.
+        # copy.deepcopy and pickle copy the structs: take the copies' addresses.
         self.__dict__.update(state)
         self._make_views()
 
-    def _register_pairs(self) -> list[int]:
+    def _register_pairs(self) -> np.ndarray:
         first = self.contact_rows.add_pairs(self._pair_bodies)
-        return list(range(first, first + len(self._pair_bodies)))
+        return np.arange(first, first + len(self._pair_bodies))
 
     def share_contact_rows(self, rows: ContactRows) -> None:
         """Build this limit's batched rows with ``rows`` (shared by the limits of one
@@ -423,7 +432,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         if measured is None:
             return _NO_ROWS
         rows = self._rows(configuration.data, measured.pairs, measured.witnesses, measured.dist)
-        return mink.Constraint(G=rows, h=np.array(measured.h))
+        return mink.Constraint(G=rows, h=measured.h)
 
     def measure(self, configuration: mink.Configuration, dt: float) -> PairsInRange | None:
         """The pairs in range with their distances, witness points and bounds ``h``
@@ -440,12 +449,9 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
                 self.min_distance = float("inf")
                 return None
         reach = distmax + CERTIFY_RANGE if self.certify else distmax
-        model, data = self.model, configuration.data
-        witnesses = self._witness_rows  # row k: the witness points of the k-th pair in range
-        distances, pairs = [], []
-        nearest = reach  # a pair the broadphase drops at this margin is farther
-        out_of_range = distmax - 1e-12
-        geom_id_pairs, geom_distance = self.geom_id_pairs, mujoco.mj_geomDistance
+        data = configuration.data
+        if data is not self._data_seen:
+            self._data_seen, self._data_address = data, data._address
         # Where pairs were in range last time, the pairs that can be in range first: the
         # pairs only the certificate's reach keeps are farther than any pair in range (the
         # nearest in range is the bound then) and need measuring only if none is.
@@ -456,86 +462,81 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
             # Pairs in range last time: the pairs whose own bound is below the detection
             # distance, in the broadphase's order, instead of a broadphase (a superset
             # of the pairs in range: the same rows).
-            below = distmax + travel + DISTANCE_TOLERANCE
-            near = [idx for idx in self._broadphase_order if keys[idx] < below]
+            order = self._broadphase_order
+            near = order[keys[order] < distmax + travel + DISTANCE_TOLERANCE]
         else:
-            near = self._broadphase_survivors(data, first).tolist()
-            # Every pair the broadphase drops is farther than ``first``.
-            keys[:] = [first + travel] * len(keys)
+            near = self._broadphase_survivors(data, first)
+            keys[:] = first + travel  # every pair the broadphase drops is farther
             self._keys_known = True
-        for idx in near:
-            geom1, geom2 = geom_id_pairs[idx]
-            # Exact below ``reach`` (bit-identical to a query capped at distmax), else reach.
-            dist = geom_distance(model, data, geom1, geom2, reach, witnesses[len(pairs)])
-            keys[idx] = dist + travel
-            if dist < nearest:
-                nearest = dist
-            if dist >= out_of_range:
-                continue
-            distances.append(dist)
-            pairs.append(idx)
-        if not pairs and first < reach:  # the certificate's pairs, for the bound alone
+        # A pair the broadphase drops at this margin is farther than ``reach``.
+        found, nearest = self._query(near, reach, distmax - 1e-12, reach, True)
+        if not found and first < reach:  # the certificate's pairs, for the bound alone
             farther = self._broadphase_survivors(data, reach)
-            measured = set(near)
-            for idx in farther.tolist():
-                if idx in measured:
-                    continue
-                geom1, geom2 = geom_id_pairs[idx]
-                dist = geom_distance(model, data, geom1, geom2, reach, None)
-                keys[idx] = dist + travel
-                if dist < nearest:
-                    nearest = dist
+            measured = np.zeros(len(keys), dtype=bool)
+            measured[near] = True
+            _, nearest = self._query(farther[~measured[farther]], reach, -math.inf, nearest, False)
         self._bound = nearest
-        if not pairs:
+        if not found:
             self.active_pairs = _NO_PAIRS
             self.min_distance = float("inf")
             return None
-        self.active_pairs = np.array(pairs, dtype=int)
-        self.min_distance = min(distances)
-        return PairsInRange(
-            pairs, self._witnesses[: len(pairs)], distances, self.bounds(distances, dt)
+        pairs, distances = self._in_range[:found].copy(), self._distances[:found].copy()
+        self.active_pairs = pairs
+        self.min_distance = float(distances.min())
+        return PairsInRange(pairs, self._witnesses[:found], distances, self.bounds(distances, dt))
+
+    def _query(
+        self, pairs: np.ndarray, reach: float, out_of_range: float, nearest: float, witnesses: bool
+    ) -> tuple[int, float]:
+        """Measure ``pairs`` (their own bounds kept in ``_pair_keys``), exactly below
+        ``reach`` [m] (else ``reach``: bit-identical to a query capped at the detection
+        distance); those nearer than ``out_of_range`` [m] go to ``_in_range`` and
+        ``_distances`` (with their witness points, if asked). Returns how many, and the
+        nearest distance [m], ``nearest`` if none is nearer.
+        """
+        return _query_pairs(
+            self._model_address,
+            self._data_address,
+            self._geom_pairs,
+            pairs,
+            reach,
+            out_of_range,
+            self._travel,
+            self._pair_keys,
+            self._witness_address,
+            witnesses,
+            self._distances,
+            self._in_range,
+            nearest,
         )
 
-    def bounds(self, distances: list[float], dt: float) -> list[float]:
+    def bounds(self, distances: np.ndarray, dt: float) -> np.ndarray:
         """The bounds ``h`` [m of normal displacement] of the rows of pairs at
         ``distances`` [m], for a step of ``dt`` [s]: each pair closes at most ``gain`` of
         its gap, and no faster than it can brake from (``braking_speed`` of the gap at
-        ``braking_deceleration``, the same operations on floats: for a few dozen pairs a
-        loop costs less than numpy's calls; ``tests/test_collision.py`` holds the two
-        equal, bit for bit).
+        ``braking_deceleration``, the same operations on floats, compiled:
+        ``tests/test_collision.py`` holds the two equal, bit for bit).
         """
-        d_min, slack, gain = self.minimum_distance_from_collisions, self.margin_slack, self.gain
-        step = self.braking_deceleration * dt  # braking_speed's: speed lost per step
-        per_step = step * dt
         # Inside the margin mink allows no further approach; first order that still lets
         # a rotating mesh creep in (its nearest vertex changes under the row), so here
         # the pair must move apart by GAIN of the deficit per step, at most
         # RECOVERY_SPEED (unless the controller had to drop that: see ``recover``).
-        recovery = -RECOVERY_SPEED * dt if self.recover else 0.0
-        relaxation = self.bound_relaxation
-        sqrt, floor = math.sqrt, math.floor
-        h = []
-        # Comparisons, not min() and max(): one builtin call costs more instructions than
-        # the rest of the formula (the same results: max(a, b) is a unless b > a).
-        for distance in distances:
-            gap = distance - d_min
-            if slack:
-                # Only the pairs at their margin eat into it (fading out over SLACK_BAND):
-                # slack for every pair would loosen the braking curve of pairs still
-                # approaching, and they would arrive faster than the arm can brake.
-                gap += slack * min(max(1.0 - gap / SLACK_BAND, 0.0), 1.0)
-            m = 0.5 * (sqrt(1.0 + 8.0 * (0.0 if 0.0 > gap else gap) / per_step) - 1.0)
-            braking = floor(m) * step * dt
-            bound = gain * gap
-            if braking < bound:
-                bound = braking
-            if recovery > bound:
-                bound = recovery
-            h.append(bound + relaxation)
+        h = np.empty(len(distances))
+        _bounds(
+            np.asarray(distances, dtype=float),
+            self.minimum_distance_from_collisions,
+            self.margin_slack,
+            self.gain,
+            self.braking_deceleration * dt,  # braking_speed's: speed lost per step
+            dt,
+            -RECOVERY_SPEED * dt if self.recover else 0.0,
+            self.bound_relaxation,
+            h,
+        )
         return h
 
     def _rows(
-        self, data: mujoco.MjData, pairs: list[int], witnesses: np.ndarray, dist: list[float]
+        self, data: mujoco.MjData, pairs: np.ndarray, witnesses: np.ndarray, dist: np.ndarray
     ) -> np.ndarray:
         """Contact normal Jacobian rows (k, nv) of the pairs at their witness points (k, 6),
         with mink's sign (``G dq <= h`` keeps a pair at distance ``dist`` apart).
@@ -543,7 +544,7 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         sign = _mink_sign(dist)
         if len(pairs) >= BATCH_MIN_PAIRS:
             numbers = self._pair_numbers
-            return self.contact_rows.rows(data, [numbers[i] for i in pairs], witnesses, sign)
+            return self.contact_rows.rows(data, numbers[pairs], witnesses, sign)
         model, normal, jac1, jac2 = self.model, self._normal, self._jac1, self._jac2
         rows = np.array(
             [
@@ -571,28 +572,101 @@ def collision_rows(
     data = configuration.data
     if len(measured) == 1:
         lim, m = measured[0]
-        return lim._rows(data, m.pairs, m.witnesses, m.dist), np.array(m.h)
+        return lim._rows(data, m.pairs, m.witnesses, m.dist), m.h
     shared = measured[0][0].contact_rows
-    dist, h = [], []
-    for _, m in measured:
-        dist += m.dist
-        h += m.h
-    h = np.array(h)
+    dist = np.concatenate([m.dist for _, m in measured])
+    h = np.concatenate([m.h for _, m in measured])
     if len(dist) >= BATCH_MIN_PAIRS and all(lim.contact_rows is shared for lim, _ in measured):
-        numbers = [lim._pair_numbers[i] for lim, m in measured for i in m.pairs]
+        numbers = np.concatenate([lim._pair_numbers[m.pairs] for lim, m in measured])
         witnesses = np.concatenate([m.witnesses for _, m in measured])
         return shared.rows(data, numbers, witnesses, _mink_sign(dist)), h
     G = np.concatenate([lim._rows(data, m.pairs, m.witnesses, m.dist) for lim, m in measured])
     return G, h
 
 
-def _mink_sign(dist: list[float]) -> np.ndarray | float:
-    """Mink's row sign: ``G dq <= h`` keeps a pair at distance ``dist`` [m] apart (one
-    number for all rows where no pair penetrates, the usual case).
+ROW_BYTES = 6 * 8
+"""One row of witness points (6 doubles) [bytes]."""
+
+
+@compiled(
+    "Tuple((intp, float64))(intp, intp, int32[:, :], intp[:], float64, float64, float64,"
+    " float64[:], intp, boolean, float64[:], intp[:], float64)"
+)
+def _query_pairs(
+    model,
+    data,
+    geom_pairs,
+    pairs,
+    reach,
+    out_of_range,
+    travel,
+    keys,
+    fromto,
+    witnesses,
+    distances,
+    in_range,
+    nearest,
+):
+    """:meth:`CollisionLimit._query`'s loop; ``model``, ``data`` and ``fromto`` (n, 6)
+    addresses: the structs' and the witness points' rows, written in the order of
+    ``in_range`` if ``witnesses``.
     """
-    if min(dist) >= 0:
-        return -1.0
-    return np.array([-1.0 if d >= 0 else 1.0 for d in dist])
+    found = 0
+    for idx in pairs:
+        witness = fromto + found * ROW_BYTES if witnesses else 0
+        dist = mj_geomDistance(model, data, geom_pairs[idx, 0], geom_pairs[idx, 1], reach, witness)
+        keys[idx] = dist + travel
+        if dist < nearest:
+            nearest = dist
+        if dist >= out_of_range:
+            continue
+        distances[found] = dist
+        in_range[found] = idx
+        found += 1
+    return found, nearest
+
+
+@compiled(
+    "void(float64[:], float64, float64, float64, float64, float64, float64, float64, float64[:])"
+)
+def _bounds(distances, d_min, slack, gain, step, dt, recovery, relaxation, out):
+    """:meth:`CollisionLimit.bounds` into ``out``: ``step`` [m/s] is the speed braking
+    takes off per step, ``recovery`` [m] the least a pair inside its margin must move
+    apart (0: none), ``relaxation`` [m] added to every bound.
+    """
+    per_step = step * dt
+    for i in range(distances.shape[0]):
+        gap = distances[i] - d_min
+        if slack:
+            # Only the pairs at their margin eat into it (fading out over SLACK_BAND):
+            # slack for every pair would loosen the braking curve of pairs still
+            # approaching, and they would arrive faster than the arm can brake.
+            fade = 1.0 - gap / SLACK_BAND
+            if 0.0 > fade:
+                fade = 0.0
+            if fade > 1.0:
+                fade = 1.0
+            gap += slack * fade
+        m = 0.5 * (math.sqrt(1.0 + 8.0 * (0.0 if 0.0 > gap else gap) / per_step) - 1.0)
+        braking = math.floor(m) * step * dt
+        bound = gain * gap
+        if braking < bound:
+            bound = braking
+        if recovery > bound:
+            bound = recovery
+        out[i] = bound + relaxation
+
+
+def _mink_sign(dist: np.ndarray) -> np.ndarray:
+    """Mink's row sign: ``G dq <= h`` keeps a pair at distance ``dist`` [m] apart ((k,),
+    or one number (1,) for all rows where no pair penetrates, the usual case).
+    """
+    if dist.min() >= 0:
+        return _APART
+    return np.where(dist >= 0, -1.0, 1.0)
+
+
+_APART = np.array([-1.0])
 
 
 def _collision_geoms(model, bodies: tuple[str, ...], meshes_only: bool) -> list[int]:

@@ -17,19 +17,15 @@ mink's up to rounding (tested to 1e-12).
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
+from .jit import compiled, fmuladd
+
 MIN_NORM = mujoco.mjMINVAL
 """Below this witness-point separation the normal is (1, 0, 0), as ``mju_normalize3``."""
-
-
-_CROSS_T = np.zeros((3, 9))
-"""(a x b)_i = sum_jk a_j b_k eps_ijk: this times the outer product a b^T (flattened).
-Two of each row's nine terms are +-1 times a product and the rest exact zeros, so the
-result is the cross product's own ``a_j b_k - a_k b_j``, rounded once."""
-for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-    _CROSS_T[_i, 3 * _j + _k], _CROSS_T[_i, 3 * _k + _j] = 1.0, -1.0
 
 
 class ContactRows:
@@ -45,7 +41,7 @@ class ContactRows:
                 first = model.body_dofadr[ancestor]
                 self._chain[body, first : first + model.body_dofnum[ancestor]] = 1.0
                 ancestor = model.body_parentid[ancestor]
-        self._root = model.body_rootid.copy()
+        self._root = model.body_rootid.astype(np.intp)
         roots = np.unique(self._root[1:])
         self._single_root = int(roots[0]) if len(roots) == 1 else None
         """The root of every moving body, where there is one (a single arm: each witness
@@ -53,7 +49,7 @@ class ContactRows:
         point's terms are zeroed by its empty chain either way)."""
         self._pair_chains = np.zeros((2, 0, model.nv))
         """Per registered pair (:meth:`add_pairs`): its two bodies' rows of ``_chain``."""
-        self._pair_roots = np.zeros((2, 0), dtype=int)
+        self._pair_roots = np.zeros((2, 0), dtype=np.intp)
         """Per registered pair: its two bodies' roots."""
 
     def add_pairs(self, bodies: np.ndarray) -> int:
@@ -71,39 +67,75 @@ class ContactRows:
         data: mujoco.MjData,
         pairs: list[int],
         fromto: np.ndarray,
-        sign: np.ndarray | float | None = None,
+        sign: np.ndarray | None = None,
     ) -> np.ndarray:
         """(k, nv) rows of registered pairs (their numbers from :meth:`add_pairs`) at
         witness points ``fromto`` (k, 6): ``p1 = fromto[:, :3]`` on the pair's first body,
-        ``p2 = fromto[:, 3:]`` on its second; each row times ``sign`` (k,) or one number,
-        if given. ``data`` must hold ``mj_comPos``'s results.
+        ``p2 = fromto[:, 3:]`` on its second; each row times ``sign`` (k,), or (1,) for
+        all, if given. ``data`` must hold ``mj_comPos``'s results.
         """
-        # Coordinates as rows, points as columns (xyz x side x pair): every numpy call
-        # runs over all points at once instead of 3 numbers at a time.
-        k = len(fromto)
-        points = np.empty((6, k))
-        points[...] = fromto.T  # p1's xyz, then p2's
-        normal = points[3:] - points[:3]  # (3, k)
-        norm = np.sqrt(np.add.reduce(normal * normal, axis=0))
-        if np.minimum.reduce(norm) < MIN_NORM:
-            small = norm < MIN_NORM
-            norm[small] = 1.0
-            normal[:, small] = ((1.0,), (0.0,), (0.0,))
-        if sign is not None:
-            norm *= sign  # the row's sign, carried by its normal
-        normal /= norm
-        # Both sides' points as 2k columns (side 1's k, then side 2's): one 2-D product.
-        weights = np.empty((6, 2, k))  # [r x n; n], in cdof's order (angular, linear)
-        weights[3:] = normal[:, None, :]  # each normal twice
-        if self._single_root is None:
-            roots = self._pair_roots.take(pairs, axis=1)  # (2, k)
-            centre = data.subtree_com[roots].transpose(2, 0, 1)
-        else:
-            centre = data.subtree_com[self._single_root][:, None, None]
-        r = np.subtract(points.reshape(2, 3, k).transpose(1, 0, 2), centre, out=np.empty((3, 2, k)))
-        weights = weights.reshape(6, 2 * k)
-        outer = r.reshape(3, 1, 2 * k) * weights[None, 3:]  # r_i n_j: (3, 3, 2k)
-        np.matmul(_CROSS_T, outer.reshape(9, 2 * k), out=weights[:3])
-        terms = (weights.T @ data.cdof.T).reshape(2, k, -1)  # (2, k, nv)
-        terms *= self._pair_chains.take(pairs, axis=1)  # only the dofs moving each point
-        return terms[1] - terms[0]  # side 2's minus side 1's
+        signs = _NO_SIGN if sign is None else sign
+        root = -1 if self._single_root is None else self._single_root
+        out = np.empty((len(fromto), self.model.nv))
+        _rows(
+            fromto,
+            signs,
+            data.subtree_com,
+            root,
+            self._pair_roots,
+            data.cdof,
+            self._pair_chains,
+            np.array(pairs, dtype=np.intp),
+            out,
+        )
+        return out
+
+
+_NO_SIGN = np.ones(1)
+
+
+@compiled(
+    "void(float64[:, :], float64[:], float64[:, :], intp, intp[:, :], float64[:, :],"
+    " float64[:, :, :], intp[:], float64[:, :])"
+)
+def _rows(fromto, signs, com, root, roots, cdof, chains, pairs, out):
+    """The rows of :meth:`ContactRows.rows` into ``out`` (k, nv): per pair, the unit
+    normal from ``p1`` to ``p2`` times its sign (``signs`` (k,) or (1,)), then per side
+    the weights ``[r x n; n]`` (``r`` from the root's centre of mass ``com[root]``, or
+    each body's root's ``roots``) dotted with each dof's ``cdof``, only for the dofs of
+    its ``chains``; side 2's minus side 1's.
+    """
+    nv = cdof.shape[0]
+    for p in range(fromto.shape[0]):
+        pair = pairs[p]
+        n0 = fromto[p, 3] - fromto[p, 0]
+        n1 = fromto[p, 4] - fromto[p, 1]
+        n2 = fromto[p, 5] - fromto[p, 2]
+        norm = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        if norm < MIN_NORM:
+            norm, n0, n1, n2 = 1.0, 1.0, 0.0, 0.0
+        norm *= signs[p if signs.shape[0] > 1 else 0]
+        n0 /= norm
+        n1 /= norm
+        n2 /= norm
+        for side in range(2):
+            body_root = root if root >= 0 else roots[side, pair]
+            r0 = fromto[p, 3 * side] - com[body_root, 0]
+            r1 = fromto[p, 3 * side + 1] - com[body_root, 1]
+            r2 = fromto[p, 3 * side + 2] - com[body_root, 2]
+            w0 = r1 * n2 - r2 * n1
+            w1 = r2 * n0 - r0 * n2
+            w2 = r0 * n1 - r1 * n0
+            for d in range(nv):
+                # In cdof's order (angular, then linear), accumulated as BLAS does.
+                t = fmuladd(w0, cdof[d, 0], 0.0)
+                t = fmuladd(w1, cdof[d, 1], t)
+                t = fmuladd(w2, cdof[d, 2], t)
+                t = fmuladd(n0, cdof[d, 3], t)
+                t = fmuladd(n1, cdof[d, 4], t)
+                t = fmuladd(n2, cdof[d, 5], t)
+                t *= chains[side, pair, d]  # only the dofs moving this point
+                if side == 0:
+                    out[p, d] = t
+                else:
+                    out[p, d] = t - out[p, d]

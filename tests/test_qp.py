@@ -287,8 +287,10 @@ def test_a_deep_copy_steps_as_the_original(panda):
     """``copy.deepcopy`` of a controller mid-stream (the singularity tests compare rules
     that way) steps exactly as the original: the same joints, statuses and collision
     pairs in range, through the stretch's collision rows and look-ahead. Cached views of
-    a buffer (numpy copies a view as a fresh array) must be made again: without that the
-    copy's geom motion stood still and its certificate skipped pairs in range."""
+    a buffer (numpy copies a view as a fresh array) and the addresses the compiled
+    distance queries take must be made again: without that the copy's geom motion stood
+    still and its certificate skipped pairs in range (or it measured the original's
+    configuration)."""
     ctrl = QPController(panda)
     twists = stream(panda)
     for twist in twists[:540]:
