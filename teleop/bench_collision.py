@@ -9,9 +9,9 @@ configuration and with the same detection ranges:
   certificate off so every pair is measured);
 - mink's own ``CollisionAvoidanceLimit.compute_qp_inequalities`` on each limit (a mink
   QP with collision avoidance pays at least this);
-- the MuJoCo calls alone: one ``mj_geomDistance`` per pair the broadphase keeps (what
-  any implementation must call; the rows need no further call: see
-  :mod:`tasks.contact_jacobian`).
+- the MuJoCo calls alone: one ``mj_geomDistance`` per pair the broadphase keeps, in a
+  compiled loop (what any implementation must call, with no Python per call; the rows
+  need no further call: see :mod:`tasks.contact_jacobian`).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import numpy as np
 
 from controller import QPController, Robot
 from tasks.collision import CollisionLimit, collision_rows
+from tasks.jit import mj_geomDistance, njit
 
 BUSY_ROWS = 10
 """A step with at least this many collision rows counts as busy."""
@@ -56,21 +57,29 @@ def _force_evaluation(limits: list[CollisionLimit]) -> None:
 
 def _mujoco_queries(limits: list[CollisionLimit], data: mujoco.MjData):
     """The distance queries the rows need (after the broadphase), as one callable making
-    just those MuJoCo calls.
+    just those MuJoCo calls (compiled before it returns).
     """
-    model = limits[0].model
-    queries = []
+    geoms, reach = [], []
     for limit in limits:
-        reach = limit.collision_detection_distance
-        for idx in limit._broadphase_survivors(data, reach).tolist():
-            queries.append((*limit.geom_id_pairs[idx], reach))
+        survivors = limit._broadphase_survivors(data, limit.collision_detection_distance)
+        geoms += [limit.geom_id_pairs[idx] for idx in survivors.tolist()]
+        reach += [limit.collision_detection_distance] * len(survivors)
+    geoms = np.array(geoms, dtype=np.int32).reshape(-1, 2)
+    reach = np.array(reach)
     fromto = np.empty(6)
+    model_address, data_address = limits[0].model._address, data._address
 
     def calls() -> None:
-        for g1, g2, reach in queries:
-            mujoco.mj_geomDistance(model, data, g1, g2, reach, fromto)
+        _query_loop(model_address, data_address, geoms, reach, fromto.ctypes.data)
 
+    calls()
     return calls
+
+
+@njit
+def _query_loop(model, data, geoms, reach, fromto):
+    for k in range(geoms.shape[0]):
+        mj_geomDistance(model, data, geoms[k, 0], geoms[k, 1], reach[k], fromto)
 
 
 def collision_floor(robot: Robot, twists: list[np.ndarray], dt: float) -> CollisionFloor | None:
