@@ -293,6 +293,8 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
         """The distances [m] of the pairs in range, in the order of ``_in_range``."""
         self._in_range = np.empty(n_pairs, dtype=np.intp)
         """The pairs in range (indices into ``geom_id_pairs``)."""
+        self._survivor_buffer = np.empty(n_pairs, dtype=np.intp)
+        """The broadphase's survivors."""
         self._make_views()
         self._pair_keys = np.full(n_pairs, -math.inf)
         """Per pair: a lower bound on its distance when last evaluated, plus ``_travel``
@@ -385,31 +387,34 @@ class CollisionLimit(mink.CollisionAvoidanceLimit):
 
     def _broadphase_survivors(self, data: mujoco.MjData, margin: float | None = None) -> np.ndarray:
         """The broadphase of mink's limit (bounding spheres, planes by signed distance;
-        the same survivors) in fewer numpy calls: in-place products and row sums
-        instead of einsum, the plane normals as a view, no concatenation of one part.
-        ``margin`` [m]: the detection distance by default.
+        the same survivors, in the same order), compiled. ``margin`` [m]: the detection
+        distance by default.
         """
         if margin is None:
             margin = self.collision_detection_distance
-        xpos = data.geom_xpos
-        parts = [self._keep_idx] if self._keep_idx.size else []
-        if self._ss_idx.size:
-            diff = xpos[self._ss_g1] - xpos[self._ss_g2]
-            diff *= diff
-            bound = self._ss_rsum + margin
-            parts.append(self._ss_idx[diff.sum(axis=1) <= bound * bound])
-        if self._pg_idx.size:
-            if self._pg_fixed is None:
-                plane = xpos[self._pg_plane]
-                normal = data.geom_xmat[self._pg_plane][:, 2::3]  # z axis: columns 2, 5, 8
-            else:
-                plane, normal = self._pg_fixed
-            diff = xpos[self._pg_other] - plane
-            diff *= normal
-            parts.append(self._pg_idx[diff.sum(axis=1) <= margin + self._pg_rother])
-        if len(parts) == 1:
-            return parts[0]
-        return np.concatenate(parts) if parts else self._keep_idx
+        if self._pg_fixed is not None:
+            plane, normal = self._pg_fixed
+        elif self._pg_idx.size:
+            plane = data.geom_xpos[self._pg_plane]
+            normal = data.geom_xmat[self._pg_plane][:, 2::3]  # z axis: columns 2, 5, 8
+        else:
+            plane = normal = _NO_PLANES
+        found = _survivors(
+            data.geom_xpos,
+            self._keep_idx,
+            self._ss_idx,
+            self._ss_g1,
+            self._ss_g2,
+            self._ss_rsum,
+            self._pg_idx,
+            self._pg_other,
+            plane,
+            normal,
+            self._pg_rother,
+            margin,
+            self._survivor_buffer,
+        )
+        return self._survivor_buffer[:found].copy()
 
     def reset_motion(self) -> None:
         """Forget the previous geom positions (after a jump in configuration)."""
@@ -586,6 +591,55 @@ def collision_rows(
 
 ROW_BYTES = 6 * 8
 """One row of witness points (6 doubles) [bytes]."""
+_NO_PLANES = np.zeros((0, 3))
+
+
+@compiled(
+    "intp(float64[:, :], intp[:], intp[:], intp[:], intp[:], float64[:], intp[:], intp[:],"
+    " float64[:, :], float64[:, :], float64[:], float64, intp[:])"
+)
+def _survivors(
+    xpos,
+    keep,
+    ss_idx,
+    ss_g1,
+    ss_g2,
+    ss_rsum,
+    pg_idx,
+    pg_other,
+    plane,
+    normal,
+    pg_rother,
+    margin,
+    out,
+):
+    """:meth:`CollisionLimit._broadphase_survivors` into ``out``, returning how many: the
+    pairs ``keep``, then the sphere pairs whose centres (``xpos``) are within their radii
+    ``ss_rsum`` plus ``margin`` [m], then the plane pairs whose other geom's centre is within
+    its radius plus ``margin`` above its plane (the same sums as numpy's, in its order).
+    """
+    found = 0
+    for idx in keep:
+        out[found] = idx
+        found += 1
+    for i in range(ss_idx.shape[0]):
+        a, b = ss_g1[i], ss_g2[i]
+        d0 = xpos[a, 0] - xpos[b, 0]
+        d1 = xpos[a, 1] - xpos[b, 1]
+        d2 = xpos[a, 2] - xpos[b, 2]
+        bound = ss_rsum[i] + margin
+        if d0 * d0 + d1 * d1 + d2 * d2 <= bound * bound:
+            out[found] = ss_idx[i]
+            found += 1
+    for i in range(pg_idx.shape[0]):
+        g = pg_other[i]
+        height = (xpos[g, 0] - plane[i, 0]) * normal[i, 0]
+        height += (xpos[g, 1] - plane[i, 1]) * normal[i, 1]
+        height += (xpos[g, 2] - plane[i, 2]) * normal[i, 2]
+        if height <= margin + pg_rother[i]:
+            out[found] = pg_idx[i]
+            found += 1
+    return found
 
 
 @compiled(
