@@ -1,5 +1,7 @@
 """The CPU's instruction counter: exact, proportional to the work, absent where refused."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -12,10 +14,13 @@ needs_counter = pytest.mark.skipif(
 
 
 def _loop(n: int) -> int:
-    total = 0
-    for i in range(n):
-        total += i * i
-    return total
+    """``n`` rounds of work that allocate nothing (small ints are cached): a loop that
+    made new ints counted up to 14 % apart in a process holding a controller, with the
+    allocator's state, not the counter's."""
+    x = 0
+    for _ in itertools.repeat(None, n):
+        x = 1 - x
+    return x
 
 
 def _count(n: int) -> int:
