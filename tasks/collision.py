@@ -74,8 +74,11 @@ contact)."""
 BATCH_MIN_PAIRS = 4
 """From this many pairs in range on (over a robot's limits), their rows are built in one
 batch (:class:`~tasks.contact_jacobian.ContactRows`: from ``mj_comPos``'s dof motions,
-no Jacobian call) instead of mink's two ``mj_jac`` per pair (measured on the Panda: 5 us
-per pair against 16 us plus 0.5 per pair batched)."""
+no Jacobian call) instead of mink's two ``mj_jac`` per pair (measured on the Panda with
+the numpy batch: 5 us per pair against 16 us plus 0.5 per pair batched). The compiled
+batch costs less from one pair on (counted: about 45 k instructions a pair through mink,
+12 k plus a little per pair batched); below 4 the rows stay mink's own, which every
+trajectory and soak was validated with (the two differ by rounding)."""
 
 
 _NO_PAIRS = np.zeros(0, dtype=int)

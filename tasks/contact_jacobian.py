@@ -65,7 +65,7 @@ class ContactRows:
     def rows(
         self,
         data: mujoco.MjData,
-        pairs: list[int],
+        pairs: np.ndarray | list[int],
         fromto: np.ndarray,
         sign: np.ndarray | None = None,
     ) -> np.ndarray:

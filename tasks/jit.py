@@ -2,12 +2,13 @@
 MuJoCo's C distance query.
 
 A collision step with a few dozen pairs in range spent most of its time in the costs
-of Python's and numpy's calls, not in arithmetic (measured on the Panda's busiest bench
-step, 32 pairs: 4.5 k instructions for each ``mj_geomDistance`` call through the
-bindings, 1.5 k of them MuJoCo's own work). The distance queries, the rows' batch and
-the bounds are loops here, compiled on first use and cached beside the sources (or in
-numba's user cache where those are read-only); the queries call MuJoCo's C function on
-the bindings' own structs (``_address``), the same function the bindings call.
+of Python's and numpy's calls, not in arithmetic (measured on the Panda's 32 pairs:
+4.5 k instructions for each ``mj_geomDistance`` call through the bindings, 1.5 k of them
+MuJoCo's own work). The broadphase, the distance queries, the rows' batch and the bounds
+are loops (``tasks.collision``, ``tasks.contact_jacobian``), compiled for their
+signatures when those modules are imported and cached beside the sources (or in numba's
+user cache where those are read-only); the queries call MuJoCo's C function on the
+bindings' own structs (``_address``), the same function the bindings call.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from numba.extending import intrinsic
 
 njit = numba.njit(cache=True, nogil=True)
 """``numba.njit`` with the on-disk cache (IEEE arithmetic: no fastmath), compiled on
-first call."""
+first call (for tests and the bench; the controller's loops use :func:`compiled`)."""
 
 
 def compiled(signature: str):
