@@ -85,7 +85,7 @@ class ContactRows:
             self._pair_roots,
             data.cdof,
             self._pair_chains,
-            np.array(pairs, dtype=np.intp),
+            np.asarray(pairs, dtype=np.intp),  # no copy of an intp array (the limits pass one)
             out,
         )
         return out
