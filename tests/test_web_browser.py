@@ -177,8 +177,8 @@ def test_holding_w_moves_the_tcp_forward_and_release_stops_it(browser, app, tmp_
     i0, i1 = np.flatnonzero(w)[[0, -1]]
     # Held about 1.5 s of wall time (software-rendering chromium on two busy cores delays
     # key events: measured up to 0.5 s late, a 2.51 s hold for a 2 s press, in a full
-    # suite run).
-    assert 1.0 <= a["wall"][i1] - a["wall"][i0] <= 2.3
+    # suite run; on a machine 1.8x slower, 2.35 and 2.46 s for this 1.5 s press).
+    assert 1.0 <= a["wall"][i1] - a["wall"][i0] <= 3.0
     dp = a["tcp_pos"][i1] - a["tcp_pos"][i0]
     assert dp[0] > 0.15 and abs(dp[1]) < 0.02 and abs(dp[2]) < 0.02  # +x at 0.15 m/s
     assert stop_delay(log, a["t"][i1]) < STOP_WITHIN
