@@ -120,8 +120,50 @@ def open_page(browser, url, role="control", viewport=SMALL):
     page.on("pageerror", lambda exc: PAGE_ERRORS.append(str(exc)))
     page.on("console", lambda msg: PAGE_CONSOLE.append(f"{msg.type}: {msg.text}"))
     page.goto(url)
-    page.wait_for_selector(f"#teleop-role[data-role={role}]", timeout=30_000)
+    wait_role(page, role)
     return page
+
+
+def poll(page, script: str, arg=None, timeout: float = 30.0, what: str = ""):
+    """Run ``script`` (a JS function of ``arg``) in the page every 0.1 s until it returns a
+    truthy value; return it. Playwright's own waits poll on the page's animation frames,
+    which software WebGL on two loaded cores starved: a ``wait_for_selector`` timed out
+    after 10 s with its condition already true, a ``click`` after 30 s (sibling CI and a
+    local run).
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            found = page.evaluate(script, arg)
+        except playwright_api.Error:  # a navigation replaced the context: try again
+            found = None
+        if found:
+            return found
+        if time.monotonic() > deadline:
+            raise AssertionError(
+                f"{what or script} not seen in {timeout} s; console: {PAGE_CONSOLE}"
+            )
+        time.sleep(0.1)
+
+
+def wait_role(page, role: str, timeout: float = 30.0) -> None:
+    """Wait until the overlay shows ``role`` (control, watch, free, ...)."""
+    poll(page, ROLE_IS, role, timeout, f"role {role}")
+
+
+ROLE_IS = "r => document.getElementById('teleop-role')?.dataset.role === r"
+PRESS = """s => {
+  const b = document.querySelector(s);
+  if (!b || b.getClientRects().length === 0) return false;
+  b.click();
+  return true;
+}"""
+
+
+def press(page, selector: str) -> None:
+    """Press an overlay button once it is shown: its click event, handled by page.js's own
+    listener (see :func:`poll` for why not Playwright's ``click``)."""
+    poll(page, PRESS, selector, what=f"button {selector}")
 
 
 def screenshot(page, path=None) -> bytes:
@@ -169,7 +211,7 @@ def test_holding_w_moves_the_tcp_forward_and_release_stops_it(browser, app, tmp_
         if scene_change(before, after) > 500:
             break
         after = screenshot(page, tmp_path / "page.png")
-    page.click("button[data-action=quit]")
+    press(page, "button[data-action=quit]")
     code, out, log = web.finish()
     assert code == 0 and "Session ended: quit (page)" in out
     a = log.arrays
@@ -247,7 +289,7 @@ def test_two_keys_at_once_move_along_both_axes(browser, app):
     page.keyboard.up("w")
     page.keyboard.up("q")
     time.sleep(0.5)
-    page.click("button[data-action=quit]")
+    press(page, "button[data-action=quit]")
     _, _, log = web.finish()
     both = held_mask(log, "w") & held_mask(log, "q")
     i0, i1 = np.flatnonzero(both)[[0, -1]]
@@ -264,7 +306,7 @@ def test_blurring_the_page_with_a_key_held_stops_the_arm(browser, app):
     # The window loses focus while A is still down (no keyup ever arrives).
     page.evaluate("window.dispatchEvent(new Event('blur'))")
     time.sleep(1.0)
-    page.click("button[data-action=quit]")
+    press(page, "button[data-action=quit]")
     _, _, log = web.finish()
     a = held_mask(log, "a")
     assert a.sum() > 30
@@ -325,16 +367,16 @@ def test_a_second_page_watches_and_cannot_command(browser, app):
     second.keyboard.down("w")
     time.sleep(1.0)
     second.keyboard.up("w")
-    second.click("button[data-action=home]")
+    press(second, "button[data-action=home]")
     assert second.locator("#teleop-role").get_attribute("data-role") == "watch"
     first.close()  # the controller leaves: the watcher may take control
-    second.wait_for_selector("#teleop-role[data-role=free]", timeout=10_000)
-    second.click("#teleop-claim")
-    second.wait_for_selector("#teleop-role[data-role=control]", timeout=10_000)
+    wait_role(second, "free", 10.0)
+    press(second, "#teleop-claim")
+    wait_role(second, "control", 10.0)
     second.keyboard.down("s")
     time.sleep(0.7)
     second.keyboard.up("s")
-    second.click("button[data-action=quit]")
+    press(second, "button[data-action=quit]")
     _, _, log = web.finish()
     assert not held_mask(log, "w").any()  # the watcher's W never reached the session
     assert log.meta["browser"]["from_watchers"] > 0
@@ -353,7 +395,7 @@ def test_an_explicit_bind_needs_the_token(browser, app):
     with pytest.raises(InvalidStatus, match="403"):
         connect(web.base.replace("http://", "ws://") + "/teleop/control", open_timeout=5)
     page = open_page(browser, web.url)  # the token URL works, its websockets by cookie
-    page.click("button[data-action=quit]")
+    press(page, "button[data-action=quit]")
     code, _, log = web.finish()
     assert code == 0 and log.meta["browser"]["refused"] >= 3
 
