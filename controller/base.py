@@ -19,7 +19,7 @@ from tasks.twist_target import Leash, TwistTarget
 
 from .configuration import CachedConfiguration
 from .exceptions import InvalidCommandError, InvalidParameterError
-from .kinematics import JacobianMetrics, jacobian_cond, jacobian_metrics, tcp_jacobian
+from .kinematics import JacobianMetrics, SvdScratch, cond_after, jacobian_metrics, tcp_jacobian
 from .result import StepResult
 from .robot import Robot
 from .singularity import SingularityParams, singularity_scale
@@ -139,6 +139,10 @@ class Controller(abc.ABC):
         """The look-ahead's copy of the state (made here: the first look-ahead, as the arm
         nears a singularity, would otherwise allocate it mid-session, 3.3 M instructions)."""
         self._scratch_jac = np.empty((6, robot.model.nv))
+        self._svd = SvdScratch.for_shape(6, robot.n_arm)
+        """The SVDs' buffers (every step's metrics, the look-ahead's cond)."""
+        self._qpos_arm = np.arange(robot.model.nq)[self._qsel]
+        self._dof_arm = np.arange(robot.model.nv)[self._arm]
         self._make_views()
         self._quat_tcp = np.empty(4)
         """Scratch: the TCP orientation at the end of a step (for its error metric)."""
@@ -330,7 +334,7 @@ class Controller(abc.ABC):
         if self._a_cartesian_max is not None:
             twist = self._ramp(twist, dt)
         jac, R_world_jac = self._step_jacobian()
-        metrics = jacobian_metrics(jac)  # at the configuration the step starts from
+        metrics = jacobian_metrics(jac, self._svd)  # at the configuration the step starts from
         self._cond_now = metrics.cond
         if self._underactuated:
             # Rotations this pose cannot make: dropped from the command and the backlog.
@@ -440,14 +444,12 @@ class Controller(abc.ABC):
         return self._qdot_prev * dt
 
     def _make_views(self) -> None:
-        """The look-ahead's views of its scratch state, made once (each attribute access
-        or slice makes a new one, about 1 k instructions).
+        """The look-ahead's view of its scratch state and the structs' addresses, made once
+        (each attribute access or slice makes a new view, about 1 k instructions; a copy's
+        structs have their own addresses).
         """
         self._scratch_qpos = self._scratch.qpos
-        self._scratch_qpos_arm = (
-            self._scratch_qpos[self._qsel] if isinstance(self._qsel, slice) else None
-        )
-        self._scratch_jacp, self._scratch_jacr = self._scratch_jac[:3], self._scratch_jac[3:]
+        self._addresses = (self.robot.model._address, self._scratch._address)
 
     def __setstate__(self, state: dict) -> None:
         # copy.deepcopy and pickle copy a view as a fresh array: make the views again.
@@ -456,16 +458,17 @@ class Controller(abc.ABC):
 
     def _cond_after(self, dq_arm: np.ndarray) -> float:
         """Cond of the TCP Jacobian after an arm displacement (a scratch copy of the state)."""
-        model, d, qpos = self.robot.model, self._scratch, self._scratch_qpos
-        np.copyto(qpos, self.configuration.data.qpos)
-        if self._scratch_qpos_arm is None:
-            qpos[self._qsel] += dq_arm
-        else:
-            self._scratch_qpos_arm += dq_arm
-        mujoco.mj_kinematics(model, d)
-        mujoco.mj_comPos(model, d)
-        mujoco.mj_jacSite(model, d, self._scratch_jacp, self._scratch_jacr, self.robot.tcp_site_id)
-        return jacobian_cond(self._scratch_jac[:, self._arm])
+        return cond_after(
+            *self._addresses,
+            self.configuration.data.qpos,
+            self._scratch_qpos,
+            self._qpos_arm,
+            dq_arm,
+            self.robot.tcp_site_id,
+            self._scratch_jac,
+            self._dof_arm,
+            *self._svd,
+        )
 
     def _collision_statuses(
         self, twist: np.ndarray, p_before: np.ndarray, dt: float
@@ -498,7 +501,7 @@ class Controller(abc.ABC):
         (:meth:`_rests_off_its_target`).
         """
         if metrics is None:
-            metrics = jacobian_metrics(self._step_jacobian()[0])
+            metrics = jacobian_metrics(self._step_jacobian()[0], self._svd)
         keep_target = self._rests_off_its_target()
         qdot = np.zeros(self.robot.model.nv)
         if move:
@@ -523,7 +526,7 @@ class Controller(abc.ABC):
         t0 = time.perf_counter()
         q_goal = self._configuration_arg(q_goal, "move_toward")
         robot = self.robot
-        metrics = jacobian_metrics(self._step_jacobian()[0])
+        metrics = jacobian_metrics(self._step_jacobian()[0], self._svd)
         dt = min(float(dt), self.max_dt) if np.isfinite(dt) and dt > 0 else 1.0 / 60.0
         self._last_dt = dt
         q = self.configuration.data.qpos.copy()

@@ -8,7 +8,10 @@ MuJoCo's own work). The broadphase, the distance queries, the rows' batch and th
 are loops (``tasks.collision``, ``tasks.contact_jacobian``), compiled for their
 signatures when those modules are imported and cached beside the sources (or in numba's
 user cache where those are read-only); the queries call MuJoCo's C function on the
-bindings' own structs (``_address``), the same function the bindings call.
+bindings' own structs (``_address``), the same function the bindings call. The
+conditioning metrics and the singularity look-ahead (``controller.kinematics``) call
+MuJoCo's kinematics and scipy's LAPACK ``dgesvd`` the same way (through the bindings and
+f2py the 6x7 SVD cost 46 k instructions, 14 k of them the call itself).
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import mujoco
 import numba
 from llvmlite import ir
 from numba import types
-from numba.extending import intrinsic
+from numba.extending import get_cython_function_address, intrinsic
 
 njit = numba.njit(cache=True, nogil=True)
 """``numba.njit`` with the on-disk cache (IEEE arithmetic: no fastmath), compiled on
@@ -69,18 +72,43 @@ def _mujoco_library() -> ctypes.CDLL:
     )
 
 
-def _c_function(library: ctypes.CDLL, name: str, signature) -> types.ExternalFunction:
-    """``library``'s C function ``name`` for compiled code, bound by name (as numba's
-    cache stores it) to its address in the loaded library.
+def _bind(name: str, address: int, signature) -> types.ExternalFunction:
+    """The C function at ``address`` for compiled code, bound by ``name`` (as numba's
+    cache stores it): bound again at each import, before any cached code is loaded.
     """
-    llvm.add_symbol(name, ctypes.cast(getattr(library, name), ctypes.c_void_p).value)
+    llvm.add_symbol(name, address)
     return types.ExternalFunction(name, signature)
 
 
+def _c_function(library: ctypes.CDLL, name: str, signature) -> types.ExternalFunction:
+    """``library``'s C function ``name`` for compiled code."""
+    return _bind(name, ctypes.cast(getattr(library, name), ctypes.c_void_p).value, signature)
+
+
+_MUJOCO = _mujoco_library()
+_ADDRESS = types.intp
+"""A pointer, as compiled code passes one: ``array.ctypes.data`` or a struct's ``_address``
+(the array owned by the caller, so that it outlives the call)."""
+
 mj_geomDistance = _c_function(
-    _mujoco_library(),
+    _MUJOCO,
     "mj_geomDistance",
-    types.float64(types.intp, types.intp, types.intc, types.intc, types.float64, types.intp),
+    types.float64(_ADDRESS, _ADDRESS, types.intc, types.intc, types.float64, _ADDRESS),
 )
 """``mj_geomDistance(m, d, geom1, geom2, distmax, fromto)`` [m] in C, for compiled loops:
 the structs and ``fromto`` (6 doubles, or 0 for none) as addresses."""
+mj_kinematics = _c_function(_MUJOCO, "mj_kinematics", types.void(_ADDRESS, _ADDRESS))
+"""``mj_kinematics(m, d)``: the structs as addresses."""
+mj_comPos = _c_function(_MUJOCO, "mj_comPos", types.void(_ADDRESS, _ADDRESS))
+"""``mj_comPos(m, d)``: the structs as addresses."""
+mj_jacSite = _c_function(
+    _MUJOCO, "mj_jacSite", types.void(_ADDRESS, _ADDRESS, _ADDRESS, _ADDRESS, types.intc)
+)
+"""``mj_jacSite(m, d, jacp, jacr, site)``: the structs and the (3, nv) outputs as addresses."""
+dgesvd = _bind(
+    "scipy_cython_lapack_dgesvd",
+    get_cython_function_address("scipy.linalg.cython_lapack", "dgesvd"),
+    types.void(*[_ADDRESS] * 14),
+)
+"""LAPACK's ``dgesvd`` as scipy links it (``scipy.linalg.lapack.dgesvd`` calls the same
+one): its 14 Fortran arguments, each an address."""

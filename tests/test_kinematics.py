@@ -1,9 +1,20 @@
+import copy
+import gc
+
 import mujoco
 import numpy as np
 import pytest
 from mink import SO3
+from scipy.linalg import lapack
 
-from controller.kinematics import jacobian_cond, jacobian_metrics, tcp_jacobian
+from controller import DLSController, load_robot
+from controller.kinematics import (
+    SvdScratch,
+    _singular_values,
+    jacobian_cond,
+    jacobian_metrics,
+    tcp_jacobian,
+)
 
 
 def _fk(robot, data, q):
@@ -56,3 +67,70 @@ def test_jacobian_cond_is_the_metrics_cond():
     singular[5] = 0.0
     assert jacobian_cond(singular) == float("inf")
     assert jacobian_cond(np.full((6, 7), np.nan)) == float("inf")
+
+
+def _lapack_values(jac):
+    _, values, _, info = lapack.dgesvd(jac, compute_uv=0)
+    assert info == 0
+    return values
+
+
+def test_the_compiled_svd_is_scipys_lapack_bit_for_bit():
+    """The compiled call gives ``scipy.linalg.lapack.dgesvd``'s singular values exactly,
+    on wide, square and tall matrices, scaled over 6 decades, nearly rank-deficient ones
+    and views that are not contiguous."""
+    rng = np.random.default_rng(5)
+    compared = 0
+    for shape in [(6, 7), (6, 6), (6, 5), (3, 7), (6, 9)]:
+        scratch = SvdScratch.for_shape(*shape)
+        for t in range(60):
+            jac = rng.normal(size=shape) * 10.0 ** rng.uniform(-3, 3)
+            if t % 3 == 0:
+                jac[-1] = jac[0] * (1 + 1e-9 * rng.normal())
+            if t % 4 == 0:
+                jac = np.hstack([jac, jac])[:, ::2]  # a strided view of the same values
+            k = _singular_values(jac, *scratch)
+            np.testing.assert_array_equal(scratch.floats[:k], _lapack_values(jac))
+            compared += 1
+    assert compared == 300
+
+
+def test_a_scratch_too_small_for_the_matrix_is_refused():
+    with pytest.raises(ValueError, match="SvdScratch.for_shape"):
+        jacobian_metrics(np.ones((6, 7)), SvdScratch.for_shape(6, 5))
+
+
+def _cond_after_by_the_bindings(robot, q, dq_arm):
+    data = mujoco.MjData(robot.model)
+    data.qpos[:] = q
+    data.qpos[robot.qpos_idx] += dq_arm
+    mujoco.mj_kinematics(robot.model, data)
+    mujoco.mj_comPos(robot.model, data)
+    jac = np.empty((6, robot.model.nv))
+    mujoco.mj_jacSite(robot.model, data, jac[:3], jac[3:], robot.tcp_site_id)
+    values = _lapack_values(jac[:, robot.dof_idx])
+    return values[0] / values[-1]
+
+
+@pytest.mark.parametrize("name", ["panda", "so_arm100"])
+def test_the_look_ahead_is_the_bindings_computation_bit_for_bit(name):
+    """The compiled look-ahead (MuJoCo's kinematics and LAPACK's SVD called from compiled
+    code) gives the cond the bindings' calls give, at random configurations and
+    displacements, and leaves the controller's own state as it was; a deep copy looks
+    ahead on its own scratch state, also once the original is gone."""
+    robot = load_robot(name)
+    ctrl = DLSController(robot)
+    rng = np.random.default_rng(6)
+    for _ in range(20):
+        q = robot.q_home.copy()
+        q[robot.qpos_idx] = rng.uniform(robot.q_min + 0.1, robot.q_max - 0.1)
+        ctrl.reset(q)
+        dq = rng.normal(scale=0.05, size=robot.n_arm)
+        assert ctrl._cond_after(dq) == _cond_after_by_the_bindings(robot, q, dq)
+        np.testing.assert_array_equal(ctrl.q, q)
+    twin = copy.deepcopy(ctrl)
+    assert twin._addresses[1] != ctrl._addresses[1]
+    q, dq = ctrl.q.copy(), rng.normal(scale=0.05, size=robot.n_arm)
+    del ctrl
+    gc.collect()
+    assert twin._cond_after(dq) == _cond_after_by_the_bindings(robot, q, dq)
