@@ -97,16 +97,14 @@ class GeomMotion:
     """
 
     def __init__(self, model: mujoco.MjModel, geoms: np.ndarray):
-        self.geoms = np.asarray(geoms, dtype=int)
+        self.geoms = np.asarray(geoms, dtype=np.intp)
         # |R - R'|_F = 2 sqrt(2) sin(angle / 2): scaled so a row holds r * angle.
-        self._rot_scale = (model.geom_rbound[self.geoms] / np.sqrt(2.0))[:, None]
+        self._rot_scale = model.geom_rbound[self.geoms] / np.sqrt(2.0)
         n = len(self.geoms)
-        # Two state buffers (this step's, last step's) with their column views made once.
         self._buffers = [np.empty((n, 12)) for _ in range(2)]
-        self._make_views()
+        """Two state buffers (this step's, last step's): per geom its centre [m] and its
+        scaled orientation."""
         self._current = 0
-        self._xmat = np.empty((n, 9))
-        self._change = np.empty((n, 12))
         self._has_prev = False
         """Whether the other buffer holds last step's geom positions and orientations."""
         self._q_prev = b""
@@ -121,19 +119,12 @@ class GeomMotion:
         """Rows of each registered set of geoms (two per limit: its pairs' two sides)."""
         self._gather = _NO_PAIRS
         self._starts = _NO_PAIRS
+        self._maxima_out = np.zeros(0)
         self._maxima: list[float] = []
         """Per registered set: the largest squared row change of the last step."""
         self._speeds: list[float] = []
         self._speeds_dt: float | None = None
         """The step ``_speeds`` were computed for (None: not since the last update)."""
-
-    def _make_views(self) -> None:
-        self._views = [(b, b[:, :3], b[:, 3:]) for b in self._buffers]
-
-    def __setstate__(self, state: dict) -> None:
-        # copy.deepcopy and pickle copy a view as a fresh array: make the views again.
-        self.__dict__.update(state)
-        self._make_views()
 
     def reset(self) -> None:
         """Forget the previous positions (after a jump in configuration)."""
@@ -147,15 +138,14 @@ class GeomMotion:
         indexes :meth:`speeds`.
         """
         self._sets.append(np.searchsorted(self.geoms, geoms))
-        self._gather = np.concatenate(self._sets)
-        self._starts = np.cumsum([0] + [len(rows) for rows in self._sets[:-1]])
-        self._set_maxima()  # the new set's, for the configuration last estimated
+        self._gather = np.concatenate(self._sets).astype(np.intp)
+        self._starts = np.cumsum([0] + [len(rows) for rows in self._sets]).astype(np.intp)
+        self._maxima_out = np.zeros(len(self._sets))
+        # The new set's, for the configuration last estimated:
+        _set_maxima(self._squared, self._gather, self._starts, self._maxima_out)
+        self._maxima = self._maxima_out.tolist()
         self._speeds_dt = None
         return len(self._sets) - 1
-
-    def _set_maxima(self) -> None:
-        """Every set's largest change at once (the limits of a robot read them in turn)."""
-        self._maxima = np.maximum.reduceat(self._squared[self._gather], self._starts).tolist()
 
     def speeds(self, configuration: mink.Configuration, dt: float) -> list[float]:
         """The bound of every registered set (by number) for the step of ``dt`` [s] that
@@ -171,23 +161,71 @@ class GeomMotion:
 
     def _update(self, configuration: mink.Configuration) -> None:
         data = configuration.data
-        state, pos, rot = self._views[self._current]
-        data.geom_xpos.take(self.geoms, axis=0, out=pos)
-        data.geom_xmat.take(self.geoms, axis=0, out=self._xmat)
-        np.multiply(self._xmat, self._rot_scale, out=rot)
-        if self._has_prev:
-            change = np.subtract(state, self._buffers[1 - self._current], out=self._change)
-            np.multiply(change, change, out=change)
-            change.sum(axis=1, out=self._squared)
-        else:
-            self._squared[:] = 0.0
-        if self._sets:
-            self._set_maxima()
+        _geom_motion(
+            data.geom_xpos,
+            data.geom_xmat,
+            self.geoms,
+            self._rot_scale,
+            self._buffers[self._current],
+            self._buffers[1 - self._current],
+            self._has_prev,
+            self._squared,
+            self._gather,
+            self._starts,
+            self._maxima_out,
+        )
+        self._maxima = self._maxima_out.tolist()
         self._speeds_dt = None
         self._has_prev = True
         self._current = 1 - self._current  # this state is the next one's previous
         self._q_prev = configuration.data.qpos.tobytes()
         self.updates += 1
+
+
+@compiled("void(float64[:], intp[:], intp[:], float64[:])")
+def _set_maxima(squared, gather, starts, out):
+    """Per registered set ``k`` (the rows ``gather[starts[k]:starts[k + 1]]``): its largest
+    ``squared`` into ``out[k]``.
+    """
+    for k in range(out.shape[0]):
+        largest = squared[gather[starts[k]]]
+        for j in range(starts[k] + 1, starts[k + 1]):
+            value = squared[gather[j]]
+            if value > largest:
+                largest = value
+        out[k] = largest
+
+
+@compiled(
+    "void(float64[:, :], float64[:, :], intp[:], float64[:], float64[:, :], float64[:, :],"
+    " boolean, float64[:], intp[:], intp[:], float64[:])"
+)
+def _geom_motion(xpos, xmat, geoms, rot_scale, state, previous, has_prev, squared, gather, starts,
+                 maxima):  # fmt: skip
+    """:meth:`GeomMotion._update`: per geom its row (centre, orientation times
+    ``rot_scale``) into ``state``, its squared change from ``previous`` (if ``has_prev``,
+    else 0) into ``squared``, then every set's largest into ``maxima``. The change's 12
+    squares are summed in numpy's order (``sum(axis=1)``'s pairwise sum: eight partial
+    sums, paired, then the last four), so the same floats as numpy's.
+    """
+    c = np.empty(12)
+    for r in range(geoms.shape[0]):
+        g = geoms[r]
+        for k in range(3):
+            state[r, k] = xpos[g, k]
+        for k in range(9):
+            state[r, 3 + k] = xmat[g, k] * rot_scale[r]
+        if not has_prev:
+            squared[r] = 0.0
+            continue
+        for k in range(12):
+            d = state[r, k] - previous[r, k]
+            c[k] = d * d
+        total = ((c[0] + c[1]) + (c[2] + c[3])) + ((c[4] + c[5]) + (c[6] + c[7]))
+        for k in range(8, 12):
+            total += c[k]
+        squared[r] = total
+    _set_maxima(squared, gather, starts, maxima)
 
 
 @dataclass

@@ -145,6 +145,33 @@ def test_the_shared_motion_estimate_equals_each_limits_own(panda):
     assert shared[0].collision_detection_distance > DETECTION_DISTANCE  # it was moving
 
 
+def test_the_compiled_motion_estimate_is_numpys_bit_for_bit(panda):
+    """Each geom's squared change of its (centre, scaled orientation) row, and each set's
+    largest, are the numpy formula's floats exactly, over random jumps in configuration
+    (from standstill-small to large)."""
+    limits = make_collision_limits(panda, panda.spec.collision_groups, True)
+    motion = limits[0].motion
+    conf = mink.Configuration(panda.model)
+    scale = (panda.model.geom_rbound[motion.geoms] / np.sqrt(2.0))[:, None]
+    rng = np.random.default_rng(7)
+    q, previous = panda.q_home.copy(), None
+    for _ in range(40):
+        q[panda.qpos_idx] += rng.normal(scale=10.0 ** rng.uniform(-6, -1), size=panda.n_arm)
+        conf.update(q)
+        speeds = motion.speeds(conf, DT)
+        d = conf.data
+        state = np.hstack([d.geom_xpos[motion.geoms], d.geom_xmat[motion.geoms] * scale])
+        squared = (
+            np.zeros(len(state)) if previous is None else ((state - previous) ** 2).sum(axis=1)
+        )
+        np.testing.assert_array_equal(motion._squared, squared)
+        maxima = [squared[np.searchsorted(motion.geoms, np.unique(side))].max()
+                  for limit in limits for side in np.reshape(limit.geom_id_pairs, (-1, 2)).T]  # fmt: skip
+        assert speeds == [2.0 * np.sqrt(2.0 * m) / DT for m in maxima]
+        previous = state
+    assert max(speeds) > 0.0 and 0.0 in speeds  # the arm moved, the floor did not
+
+
 def test_broadphase_keeps_exactly_minks_survivors(panda):
     """Our leaner broadphase against mink's own, on random configurations and detection
     ranges: the same pairs survive (floor planes and bounding spheres)."""
