@@ -57,10 +57,9 @@ def _singular_values(jac, floats, ints):
     0 if LAPACK fails or one is not finite. ``floats`` and ``ints`` (``svd_floats`` and
     ``SVD_INTS`` long) are the caller's: LAPACK writes them through their addresses.
 
-    ``scipy.linalg.lapack.dgesvd(jac, compute_uv=0)`` in one compiled call: the same
-    LAPACK function on the same column-major copy with the same workspace size, so the
-    same values bit for bit (``tests/test_kinematics.py``), without f2py's 14 k
-    instructions a call.
+    ``scipy.linalg.lapack.dgesvd(jac, compute_uv=0)`` from compiled code (the look-ahead's
+    and every step's metrics): the same LAPACK function on the same column-major copy with
+    the same workspace size, so the same values bit for bit (``tests/test_kinematics.py``).
     """
     m, n = jac.shape
     minmn = min(m, n)
@@ -123,7 +122,7 @@ def jacobian_cond(jac: np.ndarray, scratch: SvdScratch | None = None) -> float:
 
 
 @compiled(
-    "float64(intp, intp, float64[:], float64[:], intp[:], float64[:], intc, float64[:, :],"
+    "float64(intp, intp, float64[:], float64[::1], intp[:], float64[:], intc, float64[:, ::1],"
     " intp[:], float64[:], int32[:])"
 )
 def cond_after(model, data, qpos_now, qpos, qpos_arm, dq_arm, site, jac, dof_arm, floats, ints):
@@ -132,7 +131,10 @@ def cond_after(model, data, qpos_now, qpos, qpos_arm, dq_arm, site, jac, dof_arm
     ``qpos``: its qpos): ``mj_kinematics``, ``mj_comPos`` and ``mj_jacSite`` into ``jac``
     (6, nv), then ``dof_arm``'s columns' cond. The bindings' calls, made from compiled
     code: the singularity look-ahead runs this 2-3 times on a step near a singularity.
+    ``qpos`` (nq) and ``jac`` must be the scratch's own and C-ordered (MuJoCo writes them).
     """
+    if jac.shape[0] != 6 or qpos.size != qpos_now.size:
+        raise ValueError("cond_after takes the scratch MjData's qpos and a (6, nv) Jacobian")
     for k in range(qpos.size):
         qpos[k] = qpos_now[k]
     for k in range(qpos_arm.size):

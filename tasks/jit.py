@@ -10,8 +10,9 @@ signatures when those modules are imported and cached beside the sources (or in 
 user cache where those are read-only); the queries call MuJoCo's C function on the
 bindings' own structs (``_address``), the same function the bindings call. The
 conditioning metrics and the singularity look-ahead (``controller.kinematics``) call
-MuJoCo's kinematics and scipy's LAPACK ``dgesvd`` the same way (through the bindings and
-f2py the 6x7 SVD cost 46 k instructions, 14 k of them the call itself).
+MuJoCo's kinematics and scipy's LAPACK ``dgesvd`` the same way (a look-ahead through the
+bindings, f2py and numpy's copies: 92 k instructions; compiled: 71 k, most of it LAPACK's
+own work on the 6x7 SVD, about 38 k).
 """
 
 from __future__ import annotations
