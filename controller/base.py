@@ -142,7 +142,9 @@ class Controller(abc.ABC):
         self._svd = SvdScratch.for_shape(6, robot.n_arm)
         """The SVDs' buffers (every step's metrics, the look-ahead's cond)."""
         self._qpos_arm = np.arange(robot.model.nq)[self._qsel]
+        """The arm joints' qpos indices (the look-ahead displaces them)."""
         self._dof_arm = np.arange(robot.model.nv)[self._arm]
+        """The arm joints' dof indices (the look-ahead's Jacobian columns)."""
         self._make_views()
         self._quat_tcp = np.empty(4)
         """Scratch: the TCP orientation at the end of a step (for its error metric)."""
