@@ -67,7 +67,15 @@ def in_workers(
 
 
 def _ignore_interrupts() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    """Each worker's start: Ctrl-C is the parent's to handle, and SIGTERM ends a worker.
+
+    The pool's ``terminate`` stops its workers with SIGTERM. A fork inherits the parent's
+    Python handlers, and a handler that raises (the teleop session's, which a process
+    that ran a session in-process keeps) made a worker raise where the pool's queue lock
+    was taken, so another never ended: a full test run hung in ``Pool.terminate``.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _run_one(item: tuple[int, Any]) -> tuple[int, Any]:

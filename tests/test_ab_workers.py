@@ -82,3 +82,30 @@ def test_a_worker_that_dies_is_an_error_not_a_hang(tmp_path):
     assert r.stderr.strip() == (
         "error: an A/B worker process died (exit code 3): run with --jobs 1 to see why"
     )
+
+
+RAISING_SIGTERM_HANDLER = """
+import signal
+from teleop.ab_workers import in_workers
+class Terminated(BaseException):  # as a teleop session's handler raises
+    pass
+def on_sigterm(signum, frame):
+    raise Terminated
+signal.signal(signal.SIGTERM, on_sigterm)
+for _ in range(40):
+    with in_workers(lambda x: x * x, list(range(6)), range(6), 2) as results:
+        assert sorted(square for _, square in results) == [0, 1, 4, 9, 16, 25]
+print("done")
+"""
+
+
+def test_the_pool_ends_its_workers_whatever_sigterm_handler_they_inherit():
+    """A process that ran a session keeps its SIGTERM handler, which raises; forked
+    workers inherit it. The pool's terminate must still end every worker (it had made
+    them raise where the queue's lock was taken, and a full test run hung there)."""
+    r = subprocess.run(
+        [sys.executable, "-c", RAISING_SIGTERM_HANDLER],
+        capture_output=True, text=True, timeout=60, env=ENV,
+    )  # fmt: skip
+    assert r.returncode == 0 and r.stdout.strip() == "done", r.stderr
+    assert "Traceback" not in r.stderr  # no worker raised on its way out
