@@ -114,13 +114,6 @@ def jacobian_metrics(jac_world: np.ndarray, scratch: SvdScratch | None = None) -
     return JacobianMetrics(*_metrics(jac_world, *scratch))
 
 
-def jacobian_cond(jac: np.ndarray, scratch: SvdScratch | None = None) -> float:
-    """cond(J) alone, as ``jacobian_metrics`` computes it (the look-ahead's test)."""
-    if scratch is None:
-        scratch = SvdScratch.for_shape(*jac.shape)
-    return _cond(jac, *scratch)
-
-
 @compiled(
     "float64(intp, intp, float64[:], float64[::1], intp[:], float64[:], intc, float64[:, ::1],"
     " intp[:], float64[:], int32[:])"

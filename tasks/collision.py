@@ -151,15 +151,17 @@ class GeomMotion:
         """The bound of every registered set (by number) for the step of ``dt`` [s] that
         led to ``configuration`` [m/s]; computed once per configuration.
         """
-        if configuration.data.qpos.tobytes() != self._q_prev:
-            self._update(configuration)
+        q = configuration.data.qpos.tobytes()
+        if q != self._q_prev:
+            self._update(configuration, q)
         if dt != self._speeds_dt:
             # sqrt(a^2 + b^2) >= (a + b) / sqrt(2): the sqrt(2) keeps it an upper bound.
             self._speeds = [2.0 * math.sqrt(2.0 * m) / dt for m in self._maxima]
             self._speeds_dt = dt
         return self._speeds
 
-    def _update(self, configuration: mink.Configuration) -> None:
+    def _update(self, configuration: mink.Configuration, q: bytes) -> None:
+        """Estimate for ``configuration`` (``q``: its qpos bytes)."""
         data = configuration.data
         _geom_motion(
             data.geom_xpos,
@@ -178,7 +180,7 @@ class GeomMotion:
         self._speeds_dt = None
         self._has_prev = True
         self._current = 1 - self._current  # this state is the next one's previous
-        self._q_prev = configuration.data.qpos.tobytes()
+        self._q_prev = q
         self.updates += 1
 
 

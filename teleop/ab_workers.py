@@ -58,7 +58,7 @@ def in_workers(
     _RUN.append(run)
     others = set(multiprocessing.active_children())
     try:
-        with multiprocessing.get_context("fork").Pool(jobs, _ignore_interrupts) as pool:
+        with multiprocessing.get_context("fork").Pool(jobs, _start_worker) as pool:
             workers = [p for p in multiprocessing.active_children() if p not in others]
             results = pool.imap_unordered(_run_one, ((i, items[i]) for i in order))
             yield _as_they_come(results, workers)
@@ -66,7 +66,7 @@ def in_workers(
         _RUN.clear()
 
 
-def _ignore_interrupts() -> None:
+def _start_worker() -> None:
     """Each worker's start: Ctrl-C is the parent's to handle, and SIGTERM ends a worker.
 
     The pool's ``terminate`` stops its workers with SIGTERM. A fork inherits the parent's

@@ -10,8 +10,8 @@ from scipy.linalg import lapack
 from controller import DLSController, load_robot
 from controller.kinematics import (
     SvdScratch,
+    _cond,
     _singular_values,
-    jacobian_cond,
     jacobian_metrics,
     tcp_jacobian,
 )
@@ -57,7 +57,12 @@ def test_metrics_against_closed_forms():
     assert jacobian_metrics(singular).cond > 1e12
 
 
-def test_jacobian_cond_is_the_metrics_cond():
+def jacobian_cond(jac):
+    """The look-ahead's cond (``cond_after``'s last call) of ``jac``."""
+    return _cond(jac, *SvdScratch.for_shape(*jac.shape))
+
+
+def test_the_look_ahead_cond_is_the_metrics_cond():
     rng = np.random.default_rng(4)
     for _ in range(50):
         jac = rng.normal(size=(6, 7))
