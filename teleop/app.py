@@ -418,8 +418,9 @@ def make_plant(args: argparse.Namespace, robot: Robot) -> Plant:
 
 
 def run(args: argparse.Namespace) -> tuple[int, object]:
-    """Run a session; return (exit code, viewer or None)."""
-    signal.signal(signal.SIGTERM, _on_sigterm)  # before anything slow: no signal is lost
+    """Run a session; return (exit code, viewer or None). SIGTERM must raise
+    :class:`SessionTerminated` meanwhile (:func:`main` installs the handler).
+    """
     scene = None
     if args.scene:
         if (args.plant or args.sim) != "physics":
@@ -538,6 +539,10 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code (0 on ESC, window close, end of script)."""
     args = build_parser().parse_args(argv)
     viewer = None
+    # Before anything slow, so no signal is lost; the caller's handler is back on return,
+    # so a process that ran a session in-process (tests, notebooks) and then forks
+    # workers does not hand them a handler that raises.
+    previous_sigterm = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         code, viewer = run(args)
     except OutputError as exc:
@@ -553,6 +558,8 @@ def main(argv: list[str] | None = None) -> int:
         code = 130
     except SessionTerminated:
         code = 143
+    finally:
+        signal.signal(signal.SIGTERM, previous_sigterm)
     if viewer is not None:
         # Outputs are written. Close the window deliberately and skip interpreter
         # teardown: glfw.terminate at exit can segfault (mujoco#790).

@@ -2,6 +2,7 @@
 
 import gc
 import os
+import signal
 import subprocess
 import sys
 
@@ -315,3 +316,25 @@ def test_replaying_a_scene_log_without_the_scene_says_so(tmp_path):
     r = run_cli("--script", f"{tmp_path / 'replay'}.npz", "--duration", "0.2",
                 "--log", tmp_path / "again", "--plot", tmp_path / "a.png")  # fmt: skip
     assert r.returncode == 0 and "note" not in r.stderr  # recorded and replayed without one
+
+
+def test_a_session_run_in_process_gives_the_callers_sigterm_handler_back(tmp_path):
+    """``main`` makes SIGTERM raise for the session only: after it returns (at the end,
+    or on bad input) the process's own handler is back, not one that raises.
+    """
+    previous = signal.getsignal(signal.SIGTERM)
+
+    def handler(signum, frame):
+        pass
+
+    signal.signal(signal.SIGTERM, handler)
+    try:
+        out = ["--log", str(tmp_path / "s"), "--plot", str(tmp_path / "s.png")]
+        assert main(["--script", "stretch", "--duration", "0.2", *out]) == 0
+        assert signal.getsignal(signal.SIGTERM) is handler
+        assert main(["--script", "dance", *out]) == 1  # an error raised inside the session
+        assert signal.getsignal(signal.SIGTERM) is handler
+        assert main(["--script", "stretch", "--plot", str(tmp_path / "c.xyz")]) == 2
+        assert signal.getsignal(signal.SIGTERM) is handler
+    finally:
+        signal.signal(signal.SIGTERM, previous)
