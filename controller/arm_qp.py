@@ -21,8 +21,11 @@ from dataclasses import dataclass
 
 import mink
 import numpy as np
+from numba import types
 
+from tasks.acceleration_limit import _maximum, _minimum
 from tasks.collision import CollisionLimit, collision_rows
+from tasks.jit import INDICES, VECTOR, VECTOR_IN, compiled
 
 from .robot import Robot
 
@@ -67,6 +70,28 @@ def without_implied_rows(qp: ArmQP) -> ArmQP:
     return ArmQP(qp.H, qp.c, qp.lb, qp.ub, qp.G[keep], qp.h[keep])
 
 
+@compiled(types.void(VECTOR_IN, INDICES, VECTOR, VECTOR, VECTOR, VECTOR, VECTOR, VECTOR))
+def _hard_box(qpos, qpos_idx, g, g_lower, g_upper, v_dt, lb, ub):
+    """:meth:`ArmQPBuilder.hard_bounds` into ``lb``, ``ub`` [rad], joint by joint in
+    numpy's order: ``max(-v dt, g lower - g q)``, ``min(v dt, g upper - g q)``.
+    """
+    for i in range(len(qpos_idx)):
+        gq = g[i] * qpos[qpos_idx[i]]
+        lb[i] = _maximum(-v_dt[i], g_lower[i] - gq)
+        ub[i] = _minimum(v_dt[i], g_upper[i] - gq)
+
+
+@compiled(types.void(VECTOR, VECTOR, VECTOR_IN, VECTOR_IN))
+def _intersect(lb, ub, lo, hi):
+    """``[lb, ub]`` intersected with ``[lo, hi]`` in place; where that is empty, the
+    point of ``[lb, ub]`` nearest to it (``lb <= ub`` stays true).
+    """
+    for i in range(len(lb)):
+        new_lb = _minimum(_maximum(lb[i], lo[i]), ub[i])
+        ub[i] = _maximum(_minimum(ub[i], hi[i]), new_lb)
+        lb[i] = new_lb
+
+
 class ArmQPBuilder:
     """Assemble :class:`ArmQP` each step from mink tasks and limits."""
 
@@ -82,7 +107,7 @@ class ArmQPBuilder:
         self._dt: float | None = None  # the step the cached velocity bounds are for
         # Position limits folded into per-joint arrays: ub = g * upper - g * q, etc.
         self._g = np.zeros(n)
-        self._qsel = robot.qpos_sel
+        self._qpos_idx = np.array(robot.qpos_idx, dtype=np.int64)  # compiled: writable
         self._g_upper = np.full(n, np.inf)
         self._g_lower = np.full(n, -np.inf)
         self._W: np.ndarray | None = None
@@ -122,12 +147,10 @@ class ArmQPBuilder:
         if dt != self._dt:
             self._dt = dt
             self._v_dt = self._velocity_bounds * dt
-            self._minus_v_dt = -self._v_dt
-        gq = self._g * configuration.data.qpos[self._qsel]
-        return (
-            np.maximum(self._minus_v_dt, self._g_lower - gq),
-            np.minimum(self._v_dt, self._g_upper - gq),
-        )
+        lb, ub = np.empty(len(self._g)), np.empty(len(self._g))
+        qpos = configuration.data.qpos
+        _hard_box(qpos, self._qpos_idx, self._g, self._g_lower, self._g_upper, self._v_dt, lb, ub)
+        return lb, ub
 
     def bounds(self, configuration: mink.Configuration, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Variable bounds on arm displacements from the box-shaped limits [rad].
@@ -138,10 +161,7 @@ class ArmQPBuilder:
         """
         lb, ub = self.hard_bounds(configuration, dt)
         for limit in self.box_limits:
-            lo, hi = limit.box_bounds(configuration, dt)
-            new_lb = np.minimum(np.maximum(lb, lo), ub)
-            ub = np.maximum(np.minimum(ub, hi), new_lb)
-            lb = new_lb
+            _intersect(lb, ub, *limit.box_bounds(configuration, dt))
         return lb, ub
 
     def build(self, configuration: mink.Configuration, dt: float) -> ArmQP:

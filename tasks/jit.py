@@ -5,7 +5,10 @@ A collision step with a few dozen pairs in range spent most of its time in the c
 of Python's and numpy's calls, not in arithmetic (measured on the Panda's 32 pairs:
 4.5 k instructions for each ``mj_geomDistance`` call through the bindings, 1.5 k of them
 MuJoCo's own work). The broadphase, the distance queries, the rows' batch and the bounds
-are loops (``tasks.collision``, ``tasks.contact_jacobian``), compiled for their
+are loops (``tasks.collision``, ``tasks.contact_jacobian``), as are the acceleration
+limit's box and the QP's variable bounds (``tasks.acceleration_limit``,
+``controller.arm_qp``: numpy's calls on seven floats cost 86 k instructions a step on the
+Panda and 476 k on the FR3, the loops 37 k), compiled for their
 signatures when those modules are imported and cached beside the sources (or in numba's
 user cache where those are read-only); the queries call MuJoCo's C function on the
 bindings' own structs (``_address``), the same function the bindings call. The
@@ -85,6 +88,16 @@ def _c_function(library: ctypes.CDLL, name: str, signature) -> types.ExternalFun
     """``library``'s C function ``name`` for compiled code."""
     return _bind(name, ctypes.cast(getattr(library, name), ctypes.c_void_p).value, signature)
 
+
+VECTOR_IN = types.Array(types.float64, 1, "A", readonly=True)
+"""A float64 vector a compiled loop only reads: any layout, writable or not (a robot's
+read-only limits, a view of a row), so no caller's array is refused at the call."""
+VECTOR = types.float64[::1]
+"""A contiguous float64 vector (an output, or one passed to C by its address)."""
+INDICES = types.int64[::1]
+"""Contiguous int64 indices (qpos or dof addresses)."""
+MATRIX = types.float64[:, ::1]
+"""A C-ordered float64 matrix."""
 
 _MUJOCO = _mujoco_library()
 _ADDRESS = types.intp

@@ -4,8 +4,13 @@ import mink
 import numpy as np
 import pytest
 
-from controller import QPController
-from tasks.acceleration_limit import AccelerationLimit, brake, braking_speed
+from controller import QPController, load_robot
+from tasks.acceleration_limit import (
+    AccelerationLimit,
+    brake,
+    braking_speed,
+    profile_velocity_bounds,
+)
 
 DT = 1 / 60
 
@@ -104,3 +109,88 @@ def test_conflicts_with_collision_rows_have_a_defined_fallback(panda):
         assert np.isfinite(r.q).all() and np.isfinite(r.qdot).all()
         assert r.limit_margin >= -1e-6
         assert r.vel_ratio <= 1.0 + 1e-6
+
+
+def numpy_box(limit, q, dt):
+    """The box by numpy's elementwise calls (the formulas of the docstrings, before they
+    were one compiled loop): the independent computation the loop must equal.
+    """
+    n = len(q)
+    dv = limit.a_max * dt
+    v_hi, v_lo = limit.qdot_prev + dv, limit.qdot_prev - dv
+    gaps = limit.braking_margin * (np.concatenate([limit.q_max, -limit.q_min]) - np.r_[q, -q])
+    v = limit.v_max
+    braking_range = float(np.max(v**2 / (2 * limit.a_max) + 2 * v * dt)) / limit.braking_margin
+    if min(gaps.tolist()) < braking_range:
+        v_brake = braking_speed(gaps, np.tile(limit.a_max, 2), dt)
+        v_hi, v_lo = np.minimum(v_hi, v_brake[:n]), np.maximum(v_lo, -v_brake[n:])
+    if limit.max_stopping_distance is not None:
+        v_stop = braking_speed(np.full(n, limit.max_stopping_distance), limit.a_max, dt)
+        v_hi = np.maximum(np.minimum(v_hi, v_stop), limit.qdot_prev - dv)
+        v_lo = np.minimum(np.maximum(v_lo, -v_stop), limit.qdot_prev + dv)
+    if limit.velocity_profile is not None:
+        lo, hi = profile_velocity_bounds(q, v, *limit.velocity_profile)
+        hi = profile_velocity_bounds(q + hi * dt, v, *limit.velocity_profile)[1]
+        lo = profile_velocity_bounds(q + lo * dt, v, *limit.velocity_profile)[0]
+        v_hi = np.maximum(np.minimum(v_hi, limit.profile_margin * hi), limit.qdot_prev - dv)
+        v_lo = np.minimum(np.maximum(v_lo, limit.profile_margin * lo), limit.qdot_prev + dv)
+    if limit.j_max is not None:
+        dj = limit.j_max * dt
+        j_lo = limit.qdot_prev + (limit.qddot_prev - dj) * dt
+        j_hi = limit.qdot_prev + (limit.qddot_prev + dj) * dt
+        v_lo, v_hi = (
+            np.maximum(v_lo, np.minimum(j_lo, v_hi)),
+            np.minimum(v_hi, np.maximum(j_hi, v_lo)),
+        )
+    return v_lo * dt, v_hi * dt
+
+
+@pytest.mark.parametrize("arm", ["panda", "fr3", "ur5e"])
+def test_the_compiled_box_equals_the_numpy_formulas_to_the_last_bit(arm):
+    """The box over random states (near the limits and far, at rest and at speed, with a
+    previous acceleration) and three steps, with every optional bound the arms use (the
+    FR3: velocity profile and jerk; a stopping distance added), is numpy's to the bit.
+    """
+    robot = load_robot(arm)
+    rng = np.random.default_rng(3)
+    ctrl = QPController(robot, collision_avoidance=False)
+    limits = [ctrl.acceleration_limit, AccelerationLimit(robot, max_stopping_distance=0.2)]
+    assert (ctrl.acceleration_limit.velocity_profile is not None) == (arm == "fr3")
+    conf = mink.Configuration(robot.model, robot.q_home)
+    braked = 0
+    for _ in range(400):
+        q = robot.q_home.copy()
+        span, n = robot.q_max - robot.q_min, robot.n_arm
+        where = rng.choice([0.0, 0.001, 0.02, 0.5, 0.98, 0.999, 1.0], n) + rng.normal(0, 1e-3, n)
+        q[robot.qpos_idx] = np.clip(robot.q_min + span * where, robot.q_min, robot.q_max)
+        conf.update(q)
+        qdot = rng.uniform(-1.0, 1.0, robot.n_arm) * robot.v_max
+        dt = rng.choice([1 / 60, 1 / 500, 1 / 30])
+        for limit in limits:
+            limit.set_previous_velocity(qdot * 0.5, dt)
+            limit.set_previous_velocity(qdot, dt)  # a previous acceleration too
+            got = limit.box_bounds(conf, dt)
+            want = numpy_box(limit, q[robot.qpos_idx], dt)
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])
+            braked += bool(np.any(got[1] < (qdot + limit.a_max * dt) * dt))
+    assert braked > 100  # the bounds beyond |dv| <= a_max dt were exercised
+
+
+def test_a_qpos_too_short_for_the_arm_is_refused_not_read_past(panda, limit):
+    """The compiled box reads qpos unchecked: a shorter vector is a ValueError first; a
+    list (the limit filter's joints from a real arm's state) is read as an array.
+    """
+    with pytest.raises(ValueError, match="pass the model's whole qpos"):
+        limit.box_bounds(Joints(panda.q_home[:5]), DT)
+    from_list = limit.box_bounds(Joints(list(panda.q_home)), DT)
+    from_model = limit.box_bounds(mink.Configuration(panda.model, panda.q_home), DT)
+    np.testing.assert_array_equal(from_list, from_model)
+
+
+class Joints:
+    """Stands for a configuration: the box reads only ``data.qpos``."""
+
+    def __init__(self, qpos):
+        self.data = self
+        self.qpos = qpos
