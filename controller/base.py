@@ -14,7 +14,7 @@ from mink import SE3
 from tasks.acceleration_limit import braking_speed
 from tasks.coast import CoastStop
 from tasks.collision import NEAR_COLLISION_SPEEDS, NEAR_DISTANCE, SPEED_CAP_DISTANCE
-from tasks.rotations import mat_to_quat, quat_angle
+from tasks.rotations import mat_to_quat
 from tasks.twist_target import Leash, TwistTarget
 
 from .configuration import CachedConfiguration
@@ -24,6 +24,7 @@ from .result import StepResult
 from .robot import Robot
 from .singularity import SingularityParams, singularity_scale
 from .status import Status
+from .step_summary import SCRATCH, step_summary
 from .underactuated import remove_components, unavailable_rotation_axes
 
 # Higher first: the status a step reports when several apply.
@@ -148,6 +149,9 @@ class Controller(abc.ABC):
         self._make_views()
         self._quat_tcp = np.empty(4)
         """Scratch: the TCP orientation at the end of a step (for its error metric)."""
+        self._summary_scratch = np.empty(SCRATCH)
+        self._margins = np.empty(robot.n_arm)
+        """Each arm joint's margin to its nearer limit after the last step [rad]."""
         self._coast = CoastStop()
         """On release, the arm rests where its braking coast ends (:mod:`tasks.coast`)."""
         self.reset(robot.q_home)
@@ -570,11 +574,16 @@ class Controller(abc.ABC):
         qdot_arm = qdot[self._arm]
         self._qdot_prev = qdot_arm.copy()
         self._after_step(qdot)
-        q = self.configuration.data.qpos.copy()
-        margins = self._joint_margins(q)
-        min_margin = min(margins.tolist())  # seven floats: plain Python is fastest
+        data, sid = self.configuration.data, self.robot.tcp_site_id
+        target = self.target
+        min_margin, vel_ratio, pos_error, rot_error = step_summary(
+            data.qpos, self._qpos_arm, robot.q_min, robot.q_max, qdot, self._dof_arm,
+            self._inv_v_max, target.p, target.quat, data.site_xpos, data.site_xmat, sid,
+            self._quat_tcp, self._summary_scratch, self._margins,
+        )  # fmt: skip
         limited: tuple[str, ...] = ()
         if min_margin < self.limit_tolerance:
+            margins = self._margins
             limited = tuple(
                 robot.arm_joints[i] for i in np.flatnonzero(margins < self.limit_tolerance)
             )
@@ -584,20 +593,18 @@ class Controller(abc.ABC):
         else:
             present = [s for s in statuses if s is not None]
             status = min(present, key=_RANK.__getitem__) if present else Status.TRACKING
-        data, sid = self.configuration.data, self.robot.tcp_site_id
-        target = self.target
         return StepResult(
-            q=q,
+            q=data.qpos.copy(),
             qdot=qdot,
             status=status,
             target_wxyz_xyz=np.concatenate((target.quat, target.p)),
             cond=metrics.cond,
             sigma_min=metrics.sigma_min,
             manipulability=metrics.manipulability,
-            pos_error=mujoco.mju_dist3(target.p, data.site_xpos[sid]),
-            rot_error=quat_angle(target.quat, mat_to_quat(data.site_xmat[sid], self._quat_tcp)),
+            pos_error=pos_error,
+            rot_error=rot_error,
             limit_margin=min_margin,
-            vel_ratio=max(map(abs, (qdot_arm * self._inv_v_max).tolist())),
+            vel_ratio=vel_ratio,
             solve_time=time.perf_counter() - t0,
             twist_applied=twist,
             command_clipped=clipped,

@@ -126,3 +126,11 @@ dgesvd = _bind(
 )
 """LAPACK's ``dgesvd`` as scipy links it (``scipy.linalg.lapack.dgesvd`` calls the same
 one): its 14 Fortran arguments, each an address."""
+mju_dist3 = _c_function(_MUJOCO, "mju_dist3", types.float64(_ADDRESS, _ADDRESS))
+"""``mju_dist3(pos1, pos2)`` [m]: the two 3-vectors as addresses."""
+mju_mat2Quat = _c_function(_MUJOCO, "mju_mat2Quat", types.void(_ADDRESS, _ADDRESS))
+"""``mju_mat2Quat(quat, mat)``: the output quaternion (4) and the 3x3 matrix (9) as addresses."""
+mju_subQuat = _c_function(_MUJOCO, "mju_subQuat", types.void(_ADDRESS, _ADDRESS, _ADDRESS))
+"""``mju_subQuat(res, qa, qb)``: the rotation vector (3) and the two quaternions as addresses."""
+mju_norm3 = _c_function(_MUJOCO, "mju_norm3", types.float64(_ADDRESS))
+"""``mju_norm3(vec)``: the 3-vector as an address."""
