@@ -134,3 +134,9 @@ mju_subQuat = _c_function(_MUJOCO, "mju_subQuat", types.void(_ADDRESS, _ADDRESS,
 """``mju_subQuat(res, qa, qb)``: the rotation vector (3) and the two quaternions as addresses."""
 mju_norm3 = _c_function(_MUJOCO, "mju_norm3", types.float64(_ADDRESS))
 """``mju_norm3(vec)``: the 3-vector as an address."""
+mju_rotVecQuat = _c_function(_MUJOCO, "mju_rotVecQuat", types.void(_ADDRESS, _ADDRESS, _ADDRESS))
+"""``mju_rotVecQuat(res, vec, quat)``: the rotated 3-vector, the vector, the quaternion."""
+mju_mulQuat = _c_function(_MUJOCO, "mju_mulQuat", types.void(_ADDRESS, _ADDRESS, _ADDRESS))
+"""``mju_mulQuat(res, qa, qb)``: the product and the two quaternions as addresses."""
+mju_normalize4 = _c_function(_MUJOCO, "mju_normalize4", types.float64(_ADDRESS))
+"""``mju_normalize4(vec)``: the 4-vector normalised in place, as an address (its norm back)."""

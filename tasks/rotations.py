@@ -1,7 +1,8 @@
 """Fast quaternion adapters for the per-step hot path (wxyz, via MuJoCo's C functions).
 
 Public APIs take and return ``mink.SE3`` / ``mink.SO3``; these helpers only keep the
-inner loop free of Python-level Lie-group objects.
+inner loop free of Python-level Lie-group objects. :func:`rotvec_quat_into` is
+:func:`quat_from_rotvec` for compiled loops (the same operations: the same bits).
 """
 
 from __future__ import annotations
@@ -10,6 +11,9 @@ import math
 
 import mujoco
 import numpy as np
+from numba import types
+
+from .jit import VECTOR, compiled
 
 
 def mat_to_quat(xmat: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -49,6 +53,17 @@ def quat_from_rotvec(rotvec: np.ndarray) -> np.ndarray:
         return np.array([1.0, 0.0, 0.0, 0.0])
     s = math.sin(0.5 * angle) / angle
     return np.array([math.cos(0.5 * angle), x * s, y * s, z * s])
+
+
+@compiled(types.void(types.float64, types.float64, types.float64, VECTOR, types.int64))
+def rotvec_quat_into(x, y, z, out, at):
+    """:func:`quat_from_rotvec` of ``(x, y, z)`` [rad] into ``out[at : at + 4]``."""
+    angle = math.sqrt(x * x + y * y + z * z)
+    if angle == 0.0:
+        out[at], out[at + 1], out[at + 2], out[at + 3] = 1.0, 0.0, 0.0, 0.0
+        return
+    s = math.sin(0.5 * angle) / angle
+    out[at], out[at + 1], out[at + 2], out[at + 3] = math.cos(0.5 * angle), x * s, y * s, z * s
 
 
 def quat_mul(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:

@@ -7,9 +7,21 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 from mink import SE3
+from numba import types
 
 from .exceptions import InvalidParameterError
-from .rotations import quat_angle, quat_error, quat_from_rotvec, quat_mul
+from .jit import (
+    VECTOR,
+    VECTOR_IN,
+    compiled,
+    mju_dist3,
+    mju_mulQuat,
+    mju_norm3,
+    mju_normalize4,
+    mju_rotVecQuat,
+    mju_subQuat,
+)
+from .rotations import quat_angle, quat_error, quat_from_rotvec, quat_mul, rotvec_quat_into
 
 
 @dataclass(frozen=True)
@@ -31,6 +43,56 @@ class Leash:
             raise InvalidParameterError("leash max_distance and max_angle must be > 0")
 
 
+P, QUAT, P_TCP, QUAT_TCP, W_LOCAL, W_WORLD, Q_STEP, Q_NEW, SCRATCH = 0, 3, 7, 10, 14, 17, 20, 24, 28
+"""Offsets in :func:`_advance`'s scratch: the target (3 + 4), the TCP (3 + 4), the
+rotation vector between them (local, then world axes), a step's quaternion, a product;
+and its length."""
+
+f8 = types.float64
+
+
+@compiled(
+    types.void(
+        VECTOR_IN, VECTOR_IN, VECTOR_IN, f8, VECTOR_IN, VECTOR_IN, f8, f8, VECTOR, VECTOR, VECTOR
+    )
+)
+def _advance(p, quat, twist, dt, p_tcp, quat_tcp, max_distance, max_angle, p_out, quat_out, s):
+    """:meth:`TwistTarget.advance_to` from ``(p, quat)`` into ``(p_out, quat_out)``: the
+    leash (:meth:`TwistTarget.pull_in_to`), then the twist (6,) over ``dt`` [s], in the
+    same operations on the same numbers (``s``: :data:`SCRATCH` floats).
+    """
+    for k in range(3):
+        s[P + k], s[P_TCP + k] = p[k], p_tcp[k]
+    for k in range(4):
+        s[QUAT + k], s[QUAT_TCP + k] = quat[k], quat_tcp[k]
+    a = s.ctypes.data
+    at = lambda offset: a + 8 * offset  # noqa: E731 (an address in the scratch)
+    distance = mju_dist3(at(P), at(P_TCP))
+    if distance > max_distance:
+        f = max_distance / distance
+        for k in range(3):
+            s[P + k] = s[P_TCP + k] + (s[P + k] - s[P_TCP + k]) * f
+    mju_subQuat(at(W_LOCAL), at(QUAT), at(QUAT_TCP))
+    angle = mju_norm3(at(W_LOCAL))
+    if angle > max_angle:
+        mju_rotVecQuat(at(W_WORLD), at(W_LOCAL), at(QUAT_TCP))
+        f = max_angle / angle
+        rotvec_quat_into(s[W_WORLD] * f, s[W_WORLD + 1] * f, s[W_WORLD + 2] * f, s, Q_STEP)
+        mju_mulQuat(at(QUAT), at(Q_STEP), at(QUAT_TCP))
+        mju_normalize4(at(QUAT))
+    for k in range(3):
+        p_out[k] = s[P + k] + twist[k] * dt
+    if twist[3] != 0.0 or twist[4] != 0.0 or twist[5] != 0.0:
+        rotvec_quat_into(twist[3] * dt, twist[4] * dt, twist[5] * dt, s, Q_STEP)
+        mju_mulQuat(at(Q_NEW), at(Q_STEP), at(QUAT))
+        mju_normalize4(at(Q_NEW))
+        for k in range(4):
+            quat_out[k] = s[Q_NEW + k]
+    else:
+        for k in range(4):
+            quat_out[k] = s[QUAT + k]
+
+
 class TwistTarget:
     """Integrate a world-frame twist into an accumulated ``T_world_target``.
 
@@ -47,6 +109,7 @@ class TwistTarget:
         """Target position in world [m] (read-only by convention)."""
         self.quat = np.array([1.0, 0.0, 0.0, 0.0])
         """Target orientation, quaternion wxyz (read-only by convention)."""
+        self._scratch = np.empty(SCRATCH)
 
     @property
     def T_world_target(self) -> SE3:
@@ -120,12 +183,18 @@ class TwistTarget:
     def advance_to(
         self, twist_world: np.ndarray, dt: float, p_tcp: np.ndarray, quat_tcp: np.ndarray
     ) -> None:
-        """Leash the backlog to the TCP pose, then integrate the twist over ``dt`` [s]."""
-        self.pull_in_to(p_tcp, quat_tcp)
-        self.p = self.p + twist_world[:3] * dt
-        w = twist_world[3:]
-        if w[0] != 0.0 or w[1] != 0.0 or w[2] != 0.0:
-            self.quat = quat_mul(quat_from_rotvec(w * dt), self.quat)
+        """Leash the backlog to the TCP pose, then integrate the twist over ``dt`` [s]
+        (one compiled call, :func:`_advance`).
+        """
+        if len(twist_world) != 6 or len(p_tcp) != 3 or len(quat_tcp) != 4:
+            raise ValueError("advance_to takes a twist (6,), a position (3,), a quaternion (4,)")
+        p, quat = np.empty(3), np.empty(4)
+        leash = self.leash
+        _advance(
+            self.p, self.quat, twist_world, dt, p_tcp, quat_tcp, leash.max_distance,
+            leash.max_angle, p, quat, self._scratch,
+        )  # fmt: skip
+        self.p, self.quat = p, quat
 
     def advance(self, twist_world: np.ndarray, dt: float, T_world_tcp: SE3) -> SE3:
         """Leash the backlog to ``T_world_tcp``, then integrate the twist over ``dt`` [s]."""

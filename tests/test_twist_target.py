@@ -4,6 +4,7 @@ from mink import SE3, SO3
 
 from controller import InvalidParameterError
 from tasks import Leash, TwistTarget
+from tasks.rotations import quat_from_rotvec, quat_mul
 
 DT = 1 / 60
 
@@ -70,3 +71,46 @@ def test_shrink_toward_scales_the_backlog():
     assert angle == pytest.approx(0.1, abs=1e-9)
     target.shrink_toward(p, quat, 0.0)
     np.testing.assert_allclose(target.T_world_target.as_matrix(), tcp.as_matrix(), atol=1e-12)
+
+
+def advance_by_formulas(target, twist, dt, p_tcp, quat_tcp):
+    """``advance_to`` as the numpy and binding calls it was (the leash, then the twist)."""
+    target.pull_in_to(p_tcp, quat_tcp)
+    target.p = target.p + twist[:3] * dt
+    w = twist[3:]
+    if w[0] != 0.0 or w[1] != 0.0 or w[2] != 0.0:
+        target.quat = quat_mul(quat_from_rotvec(w * dt), target.quat)
+
+
+def test_the_compiled_advance_equals_the_formulas_to_the_last_bit():
+    """Random targets, TCP poses near and past the leash (position and angle), twists with
+    and without rotation, views for the TCP's arrays: the same position and quaternion
+    bits as the Python path.
+    """
+    rng = np.random.default_rng(11)
+    pulled = 0
+    for k in range(3000):
+        quat = rng.normal(size=4)
+        quat /= np.linalg.norm(quat)
+        compiled_one, formulas = TwistTarget(), TwistTarget()
+        p0 = rng.normal(size=3)
+        for t in (compiled_one, formulas):
+            t.reset_to(p0, quat)
+        p_tcp = p0 + rng.normal(0.0, 0.01, 3)
+        quat_tcp = quat + rng.normal(0.0, 0.05, 4)
+        quat_tcp = np.repeat(quat_tcp / np.linalg.norm(quat_tcp), 2)[::2]  # a strided view
+        twist = rng.normal(0.0, 0.3, 6)
+        if k % 4 == 0:
+            twist[3:] = 0.0
+        compiled_one.advance_to(twist, DT, p_tcp, quat_tcp)
+        advance_by_formulas(formulas, twist, DT, p_tcp, quat_tcp)
+        np.testing.assert_array_equal(compiled_one.p, formulas.p)
+        np.testing.assert_array_equal(compiled_one.quat, formulas.quat)
+        pulled += bool(np.linalg.norm(p_tcp - p0) > 0.01)
+    assert pulled > 1000  # the leash pulled in many of them
+
+
+def test_advance_refuses_arrays_of_the_wrong_size():
+    target = TwistTarget()
+    with pytest.raises(ValueError, match="twist"):
+        target.advance_to(np.zeros(3), DT, np.zeros(3), np.array([1.0, 0, 0, 0]))
