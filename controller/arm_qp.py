@@ -23,9 +23,8 @@ import mink
 import numpy as np
 from numba import types
 
-from tasks.acceleration_limit import _maximum, _minimum
 from tasks.collision import CollisionLimit, collision_rows
-from tasks.jit import INDICES, VECTOR, VECTOR_IN, compiled
+from tasks.jit import INDICES, VECTOR, VECTOR_IN, compiled, maximum, minimum
 
 from .robot import Robot
 
@@ -77,8 +76,8 @@ def _hard_box(qpos, qpos_idx, g, g_lower, g_upper, v_dt, lb, ub):
     """
     for i in range(len(qpos_idx)):
         gq = g[i] * qpos[qpos_idx[i]]
-        lb[i] = _maximum(-v_dt[i], g_lower[i] - gq)
-        ub[i] = _minimum(v_dt[i], g_upper[i] - gq)
+        lb[i] = maximum(-v_dt[i], g_lower[i] - gq)
+        ub[i] = minimum(v_dt[i], g_upper[i] - gq)
 
 
 @compiled(types.void(VECTOR, VECTOR, VECTOR_IN, VECTOR_IN))
@@ -87,8 +86,8 @@ def _intersect(lb, ub, lo, hi):
     point of ``[lb, ub]`` nearest to it (``lb <= ub`` stays true).
     """
     for i in range(len(lb)):
-        new_lb = _minimum(_maximum(lb[i], lo[i]), ub[i])
-        ub[i] = _maximum(_minimum(ub[i], hi[i]), new_lb)
+        new_lb = minimum(maximum(lb[i], lo[i]), ub[i])
+        ub[i] = maximum(minimum(ub[i], hi[i]), new_lb)
         lb[i] = new_lb
 
 

@@ -12,13 +12,13 @@ from __future__ import annotations
 
 from numba import types
 
-from tasks.acceleration_limit import _minimum
 from tasks.jit import (
     INDICES,
     MATRIX,
     VECTOR,
     VECTOR_IN,
     compiled,
+    minimum,
     mju_dist3,
     mju_mat2Quat,
     mju_norm3,
@@ -50,7 +50,7 @@ def step_summary(
     smallest = 0.0
     for i in range(len(qpos_idx)):
         q = qpos[qpos_idx[i]]
-        margins[i] = _minimum(q - q_min[i], q_max[i] - q)
+        margins[i] = minimum(q - q_min[i], q_max[i] - q)
         if i == 0 or margins[i] < smallest:
             smallest = margins[i]
     ratio = 0.0

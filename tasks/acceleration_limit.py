@@ -16,7 +16,7 @@ import numpy as np
 from numba import types
 
 from .arm import Arm
-from .jit import INDICES, MATRIX, VECTOR, VECTOR_IN, compiled
+from .jit import INDICES, MATRIX, VECTOR, VECTOR_IN, compiled, maximum, minimum
 
 f8 = types.float64
 
@@ -63,37 +63,25 @@ DV, V_STOP, V_MAX, DQ_OFFSET, DDQ_DEC, Q_LOW, Q_UP, DJ, N_ROWS = range(9)
 speed, ``v_max``, the velocity profile's four arrays, ``j_max dt``)."""
 
 
-@compiled("f8(f8, f8)")
-def _maximum(a, b):
-    """``np.maximum`` of two floats (NaN propagates)."""
-    return a if a > b or a != a else b
-
-
-@compiled("f8(f8, f8)")
-def _minimum(a, b):
-    """``np.minimum`` of two floats (NaN propagates)."""
-    return a if a < b or a != a else b
-
-
 @compiled("f8(f8, f8, f8)")
 def _braking_speed(distance, step, dt):
     """:func:`braking_speed` of one joint (``step = a_max dt``)."""
-    m = 0.5 * (math.sqrt(1.0 + 8.0 * _maximum(distance, 0.0) / (step * dt)) - 1.0)
+    m = 0.5 * (math.sqrt(1.0 + 8.0 * maximum(distance, 0.0) / (step * dt)) - 1.0)
     return math.floor(m) * step
 
 
 @compiled("f8(f8, f8, f8, f8, f8)")
 def _profile_upper(q, v_max, dq_offset, ddq_dec, q_up):
     """:func:`profile_velocity_bounds`' upper bound of one joint [rad/s]."""
-    room = _maximum(0.0, 2.0 * ddq_dec * (q_up - q))
-    return _minimum(v_max, _maximum(0.0, -dq_offset + math.sqrt(room)))
+    room = maximum(0.0, 2.0 * ddq_dec * (q_up - q))
+    return minimum(v_max, maximum(0.0, -dq_offset + math.sqrt(room)))
 
 
 @compiled("f8(f8, f8, f8, f8, f8)")
 def _profile_lower(q, v_max, dq_offset, ddq_dec, q_low):
     """:func:`profile_velocity_bounds`' lower bound of one joint [rad/s]."""
-    room = _maximum(0.0, 2.0 * ddq_dec * (q - q_low))
-    return _maximum(-v_max, _minimum(0.0, dq_offset - math.sqrt(room)))
+    room = maximum(0.0, 2.0 * ddq_dec * (q - q_low))
+    return maximum(-v_max, minimum(0.0, dq_offset - math.sqrt(room)))
 
 
 @compiled(
@@ -125,12 +113,12 @@ def _velocity_box(
         v_hi = v0 + dv
         v_lo = v0 - dv
         if brake:  # toward the upper limit, then the lower (the gap to it as -q's)
-            v_hi = _minimum(v_hi, _braking_speed(braking_margin * (gap_max[i] - q), dv, dt))
+            v_hi = minimum(v_hi, _braking_speed(braking_margin * (gap_max[i] - q), dv, dt))
             v_down = _braking_speed(braking_margin * (gap_max[n + i] - -q), dv, dt)
-            v_lo = _maximum(v_lo, -v_down)
+            v_lo = maximum(v_lo, -v_down)
         if flags & STOP:
-            v_hi = _maximum(_minimum(v_hi, rows[V_STOP, i]), v0 - dv)
-            v_lo = _minimum(_maximum(v_lo, -rows[V_STOP, i]), v0 + dv)
+            v_hi = maximum(minimum(v_hi, rows[V_STOP, i]), v0 - dv)
+            v_lo = minimum(maximum(v_lo, -rows[V_STOP, i]), v0 + dv)
         if flags & PROFILE:
             v_max, off, dec = rows[V_MAX, i], rows[DQ_OFFSET, i], rows[DDQ_DEC, i]
             q_low, q_up = rows[Q_LOW, i], rows[Q_UP, i]
@@ -138,13 +126,13 @@ def _velocity_box(
             bottom = _profile_lower(q, v_max, off, dec, q_low)
             top = _profile_upper(q + top * dt, v_max, off, dec, q_up)
             bottom = _profile_lower(q + bottom * dt, v_max, off, dec, q_low)
-            v_hi = _maximum(_minimum(v_hi, profile_margin * top), v0 - dv)
-            v_lo = _minimum(_maximum(v_lo, profile_margin * bottom), v0 + dv)
+            v_hi = maximum(minimum(v_hi, profile_margin * top), v0 - dv)
+            v_lo = minimum(maximum(v_lo, profile_margin * bottom), v0 + dv)
         if flags & JERK:
             dj = rows[DJ, i]
             j_lo = v0 + (qddot_prev[i] - dj) * dt
             j_hi = v0 + (qddot_prev[i] + dj) * dt
-            v_lo, v_hi = _maximum(v_lo, _minimum(j_lo, v_hi)), _minimum(v_hi, _maximum(j_hi, v_lo))
+            v_lo, v_hi = maximum(v_lo, minimum(j_lo, v_hi)), minimum(v_hi, maximum(j_hi, v_lo))
         lo[i] = v_lo * dt
         hi[i] = v_hi * dt
 

@@ -1,5 +1,5 @@
-"""Compiled inner loops: numba's ``njit`` as this package uses it, a fused multiply-add,
-MuJoCo's C distance query.
+"""Compiled inner loops: numba's ``njit`` as this package uses it, numpy's float maximum
+and minimum, a fused multiply-add, MuJoCo's C functions, LAPACK's ``dgesvd``.
 
 A collision step with a few dozen pairs in range spent most of its time in the costs
 of Python's and numpy's calls, not in arithmetic (measured on the Panda's 32 pairs:
@@ -98,6 +98,19 @@ INDICES = types.int64[::1]
 """Contiguous int64 indices (qpos or dof addresses)."""
 MATRIX = types.float64[:, ::1]
 """A C-ordered float64 matrix."""
+
+
+@compiled("f8(f8, f8)")
+def maximum(a, b):
+    """``np.maximum`` of two floats, for compiled loops (NaN propagates)."""
+    return a if a > b or a != a else b
+
+
+@compiled("f8(f8, f8)")
+def minimum(a, b):
+    """``np.minimum`` of two floats, for compiled loops (NaN propagates)."""
+    return a if a < b or a != a else b
+
 
 _MUJOCO = _mujoco_library()
 _ADDRESS = types.intp
