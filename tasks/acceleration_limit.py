@@ -187,6 +187,10 @@ class AccelerationLimit(mink.Limit):
         """Jerk limits [rad/s^3] between successive commands, or None."""
         self.nv = robot.model.nv
         self._dt = None
+        self._gap_max = np.concatenate([self.q_max, -self.q_min])
+        """Each joint's range to its upper limit, then to its lower, from q = 0 [rad]."""
+        self._qpos_idx = np.array(self.qpos_idx, dtype=np.int64)  # compiled: writable
+        self._qpos_last = int(self._qpos_idx.max())
         self.qdot_prev = np.zeros(len(self.indices))
         """Arm joint velocity of the previous step [rad/s]."""
         self.qddot_prev = np.zeros(len(self.indices))
@@ -245,9 +249,6 @@ class AccelerationLimit(mink.Limit):
             flags |= JERK
             rows[DJ] = self.j_max * dt
         self._rows, self._flags = rows, flags
-        self._gap_max = np.concatenate([self.q_max, -self.q_min])
-        self._qpos_idx = np.array(self.qpos_idx, dtype=np.int64)  # compiled: writable
-        self._qpos_last = int(self._qpos_idx.max())
         # Beyond this gap [rad] every joint can stop from its top speed v_max.
         self._braking_range = (
             float(np.max(v**2 / (2 * self.a_max) + 2 * v * dt)) / self.braking_margin

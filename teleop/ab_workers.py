@@ -70,9 +70,10 @@ def _start_worker() -> None:
     """Each worker's start: Ctrl-C is the parent's to handle, and SIGTERM ends a worker.
 
     The pool's ``terminate`` stops its workers with SIGTERM. A fork inherits the parent's
-    Python handlers, and a handler that raises (the teleop session's, which a process
-    that ran a session in-process keeps) made a worker raise where the pool's queue lock
-    was taken, so another never ended: a full test run hung in ``Pool.terminate``.
+    Python handlers, and a handler that raises (the teleop session's, while a session
+    runs in this process; before ``teleop.main`` gave the caller's back, after it too)
+    made a worker raise where the pool's queue lock was taken, so another never ended: a
+    full test run hung in ``Pool.terminate``.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)

@@ -100,8 +100,8 @@ print("done")
 
 
 def test_the_pool_ends_its_workers_whatever_sigterm_handler_they_inherit():
-    """A process that ran a session keeps its SIGTERM handler, which raises; forked
-    workers inherit it. The pool's terminate must still end every worker (it had made
+    """A process whose SIGTERM handler raises (a teleop session's, while it runs) hands
+    it to the workers it forks. The pool's terminate must still end every worker (it had made
     them raise where the queue's lock was taken, and a full test run hung there)."""
     r = subprocess.run(
         [sys.executable, "-c", RAISING_SIGTERM_HANDLER],
