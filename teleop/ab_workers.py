@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import multiprocessing.pool
 import os
 import signal
 import sys
@@ -25,6 +26,9 @@ MAX_JOBS = 8
 
 POLL = 0.5
 """How often [s] the parent checks that its workers are alive while it waits."""
+
+_WORKER_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+"""Blocked from the fork to the worker's initializer (``_forked_pool``)."""
 
 _RUN: list[Callable[[Any], Any]] = []
 """The function the forked workers run (inherited, never pickled; set while a pool lives)."""
@@ -58,7 +62,7 @@ def in_workers(
     _RUN.append(run)
     others = set(multiprocessing.active_children())
     try:
-        with multiprocessing.get_context("fork").Pool(jobs, _start_worker) as pool:
+        with _forked_pool(jobs) as pool:
             workers = [p for p in multiprocessing.active_children() if p not in others]
             results = pool.imap_unordered(_run_one, ((i, items[i]) for i in order))
             yield _as_they_come(results, workers)
@@ -66,17 +70,37 @@ def in_workers(
         _RUN.clear()
 
 
+def _forked_pool(jobs: int) -> multiprocessing.pool.Pool:
+    """A pool of ``jobs`` forked workers that start with SIGINT and SIGTERM blocked.
+
+    The pool forks its workers here and, to replace one that died, from its own threads
+    (made here too: a thread inherits its creator's mask, and so does a fork). Blocked,
+    a signal waits until the worker's initializer has set its handler; before, a SIGTERM
+    reached a worker that started late (on a loaded machine) while the parent's handler
+    was still its own (``_start_worker``).
+    """
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, _WORKER_SIGNALS)
+    try:
+        return multiprocessing.get_context("fork").Pool(jobs, _start_worker)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+
+
 def _start_worker() -> None:
-    """Each worker's start: Ctrl-C is the parent's to handle, and SIGTERM ends a worker.
+    """Each worker's start: Ctrl-C is the parent's to handle, and SIGTERM ends a worker;
+    then the two signals, blocked since the fork (``_forked_pool``), are let in.
 
     The pool's ``terminate`` stops its workers with SIGTERM. A fork inherits the parent's
     Python handlers, and a handler that raises (the teleop session's, while a session
     runs in this process; before ``teleop.main`` gave the caller's back, after it too)
     made a worker raise where the pool's queue lock was taken, so another never ended: a
-    full test run hung in ``Pool.terminate``.
+    full test run hung in ``Pool.terminate``. One that reached a worker before this ran
+    raised inside the fork's hooks, where the error is swallowed: the worker lived on and
+    the pool waited for it.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _WORKER_SIGNALS)
 
 
 def _run_one(item: tuple[int, Any]) -> tuple[int, Any]:

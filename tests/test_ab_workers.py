@@ -109,3 +109,36 @@ def test_the_pool_ends_its_workers_whatever_sigterm_handler_they_inherit():
     )  # fmt: skip
     assert r.returncode == 0 and r.stdout.strip() == "done", r.stderr
     assert "Traceback" not in r.stderr  # no worker raised on its way out
+
+
+SIGTERM_BEFORE_THE_INITIALIZER = """
+import os, signal, time
+from teleop.ab_workers import in_workers
+class Terminated(BaseException):  # as a teleop session's handler raises
+    pass
+def on_sigterm(signum, frame):
+    raise Terminated
+signal.signal(signal.SIGTERM, on_sigterm)
+forks = []
+def slow_second_worker():  # the second worker is still starting when the pool ends
+    if len(forks) == 2:
+        time.sleep(1.0)
+os.register_at_fork(before=lambda: forks.append(1), after_in_child=slow_second_worker)
+with in_workers(lambda x: x * x, [1, 2, 3], range(3), 2) as results:
+    assert sorted(square for _, square in results) == [1, 4, 9]
+print("done")
+"""
+
+
+def test_a_worker_terminated_while_it_starts_still_ends():
+    """The pool's SIGTERM can reach a worker before its initializer has installed the
+    default handler (on a loaded machine the fork's child starts late). The inherited
+    raising handler then raised inside the fork's hooks, the error was swallowed, the
+    worker lived on and the pool waited for it forever (seen in a full test run).
+    """
+    r = subprocess.run(
+        [sys.executable, "-c", SIGTERM_BEFORE_THE_INITIALIZER],
+        capture_output=True, text=True, timeout=30, env=ENV,
+    )  # fmt: skip
+    assert r.returncode == 0 and r.stdout.strip() == "done", r.stderr
+    assert "Terminated" not in r.stderr  # the handler never ran in a worker
