@@ -24,7 +24,7 @@ import numpy as np
 from numba import types
 
 from tasks.collision import CollisionLimit, collision_rows
-from tasks.jit import INDICES, VECTOR, VECTOR_IN, compiled, maximum, minimum
+from tasks.jit import INDICES, MATRIX, VECTOR, VECTOR_IN, compiled, maximum, minimum
 
 from .robot import Robot
 
@@ -89,6 +89,13 @@ def _intersect(lb, ub, lo, hi):
         new_lb = minimum(maximum(lb[i], lo[i]), ub[i])
         ub[i] = maximum(minimum(ub[i], hi[i]), new_lb)
         lb[i] = new_lb
+
+
+@compiled(types.void(MATRIX, types.float64))
+def _add_to_diagonal(H, mu):
+    """``H[i, i] += mu`` for every ``i``."""
+    for i in range(min(H.shape[0], H.shape[1])):
+        H[i, i] += mu
 
 
 class ArmQPBuilder:
@@ -171,15 +178,18 @@ class ArmQPBuilder:
             self._W = np.empty((sum(rows), self.robot.n_arm))
             self._e = np.empty(sum(rows))
             self._rows = [int(x) for x in np.cumsum([0, *rows])]
-        W, e, r = self._W, self._e, self._rows
+            self._blocks: list[np.ndarray | None] = [None] * len(self.tasks)
+        W, e, r, blocks = self._W, self._e, self._rows, self._blocks
         mu = self.damping
         for i, task in enumerate(self.tasks):
             wj, we, mu_i = task.compute_qp_residual(configuration)
-            W[r[i] : r[i + 1]] = wj[:, arm]
+            if wj is not blocks[i]:  # a constant block (the posture task's) is copied once
+                W[r[i] : r[i + 1]] = wj[:, arm]
+                blocks[i] = None if wj.flags.writeable or wj.base is not None else wj
             e[r[i] : r[i + 1]] = we
             mu += mu_i
         H = W.T @ W
-        H.reshape(-1)[:: len(H) + 1] += mu  # the diagonal, through a view
+        _add_to_diagonal(H, mu)
         c = -(e @ W)
         lb, ub = self.bounds(configuration, dt)
         G, h = self.rows(configuration, dt)

@@ -169,8 +169,7 @@ class Controller(abc.ABC):
 
     def tcp_pose_arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """Current TCP position [m] and orientation (wxyz), as fresh arrays."""
-        data, sid = self.configuration.data, self.robot.tcp_site_id
-        return data.site_xpos[sid].copy(), mat_to_quat(data.site_xmat[sid])
+        return self._p_tcp.copy(), mat_to_quat(self._xmat_tcp)
 
     @property
     def T_world_tcp(self) -> SE3:
@@ -450,12 +449,17 @@ class Controller(abc.ABC):
         return self._qdot_prev * dt
 
     def _make_views(self) -> None:
-        """The look-ahead's view of its scratch state and the structs' addresses, made once
-        (each attribute access or slice makes a new view, about 1 k instructions; a copy's
-        structs have their own addresses).
+        """The views of the state (the configuration's and the look-ahead's scratch) and
+        the structs' addresses, made once (each attribute access or slice makes a new
+        view, about 1 k instructions; a copy's structs have their own addresses).
         """
         self._scratch_qpos = self._scratch.qpos
         self._addresses = (self.robot.model._address, self._scratch._address)
+        data, sid = self.configuration.data, self.robot.tcp_site_id
+        self._qpos = data.qpos
+        self._site_xpos, self._site_xmat = data.site_xpos, data.site_xmat
+        self._p_tcp, self._xmat_tcp = data.site_xpos[sid], data.site_xmat[sid]
+        self._R_world_tcp = self._xmat_tcp.reshape(3, 3)
 
     def __setstate__(self, state: dict) -> None:
         # copy.deepcopy and pickle copy a view as a fresh array: make the views again.
@@ -466,7 +470,7 @@ class Controller(abc.ABC):
         """Cond of the TCP Jacobian after an arm displacement (a scratch copy of the state)."""
         return cond_after(
             *self._addresses,
-            self.configuration.data.qpos,
+            self._qpos,
             self._scratch_qpos,
             self._qpos_arm,
             dq_arm,
@@ -485,9 +489,7 @@ class Controller(abc.ABC):
         if distance >= NEAR_DISTANCE:
             return []
         commanded = float(np.linalg.norm(twist[:3])) * dt
-        moved = float(
-            np.linalg.norm(self.configuration.data.site_xpos[self.robot.tcp_site_id] - p_before)
-        )
+        moved = float(np.linalg.norm(self._p_tcp - p_before))
         if distance <= minimum + 0.003 and commanded > 0 and moved < 0.3 * commanded:
             return [Status.HALTED_FOR_COLLISION]
         return [Status.NEAR_COLLISION]
@@ -574,12 +576,11 @@ class Controller(abc.ABC):
         qdot_arm = qdot[self._arm]
         self._qdot_prev = qdot_arm.copy()
         self._after_step(qdot)
-        data, sid = self.configuration.data, self.robot.tcp_site_id
         target = self.target
         min_margin, vel_ratio, pos_error, rot_error = step_summary(
-            data.qpos, self._qpos_arm, robot.q_min, robot.q_max, qdot, self._dof_arm,
-            self._inv_v_max, target.p, target.quat, data.site_xpos, data.site_xmat, sid,
-            self._quat_tcp, self._summary_scratch, self._margins,
+            self._qpos, self._qpos_arm, robot.q_min, robot.q_max, qdot, self._dof_arm,
+            self._inv_v_max, target.p, target.quat, self._site_xpos, self._site_xmat,
+            robot.tcp_site_id, self._quat_tcp, self._summary_scratch, self._margins,
         )  # fmt: skip
         limited: tuple[str, ...] = ()
         if min_margin < self.limit_tolerance:
@@ -594,7 +595,7 @@ class Controller(abc.ABC):
             present = [s for s in statuses if s is not None]
             status = min(present, key=_RANK.__getitem__) if present else Status.TRACKING
         return StepResult(
-            q=data.qpos.copy(),
+            q=self._qpos.copy(),
             qdot=qdot,
             status=status,
             target_wxyz_xyz=np.concatenate((target.quat, target.p)),

@@ -77,12 +77,12 @@ class DLSController(Controller):
             y = np.linalg.lstsq(jac @ jac.T, e, rcond=None)[0]
         dq_arm = jac.T @ y
         if p.nullspace_gain > 0.0:
-            q_arm = self.configuration.data.qpos[robot.qpos_idx]
+            q_arm = self._qpos[robot.qpos_idx]
             q_home = robot.q_home[robot.qpos_idx]
             projector = np.eye(robot.n_arm) - np.linalg.pinv(jac, rcond=1e-10) @ jac
             dq_arm = dq_arm + projector @ (-p.nullspace_gain * (q_arm - q_home)) * dt
         if p.clip_to_limits:
-            q_arm = self.configuration.data.qpos[robot.qpos_idx]
+            q_arm = self._qpos[robot.qpos_idx]
             dq_arm = np.clip(q_arm + dq_arm, robot.q_min, robot.q_max) - q_arm
         dq = self._dq.copy()
         dq[robot.dof_idx] = dq_arm

@@ -265,8 +265,7 @@ class QPController(Controller):
     def _step_jacobian(self) -> tuple[np.ndarray, np.ndarray]:
         """Mink's body Jacobian of the TCP (cached: the frame task reuses it)."""
         jac = self.configuration.get_frame_jacobian(self.robot.tcp_site, "site")
-        R_world_tcp = self.configuration.data.site_xmat[self.robot.tcp_site_id].reshape(3, 3)
-        return jac[:, self._arm], R_world_tcp
+        return jac[:, self._arm], self._R_world_tcp
 
     def _after_step(self, qdot: np.ndarray) -> None:
         if self.acceleration_limit is not None:
@@ -290,7 +289,7 @@ class QPController(Controller):
             return False
         if self._collision_distance()[0] < math.inf:
             return False
-        return min(self._joint_margins(self.configuration.data.qpos).tolist()) >= (
+        return min(self._joint_margins(self._qpos).tolist()) >= (
             self.limit_tolerance
         )
 

@@ -5,8 +5,22 @@ from __future__ import annotations
 import mink
 import mujoco
 import numpy as np
+from numba import types
 
 from .arm import Arm
+from .jit import VECTOR_IN, compiled
+
+
+@compiled(types.float64[::1](VECTOR_IN, VECTOR_IN, VECTOR_IN, types.float64))
+def _weighted_error(qpos, q_target, cost, gain):
+    """``cost * (-gain * (qpos - q_target))`` elementwise in numpy's order (a new array):
+    mink's weighted posture error where ``q - q*`` is a plain difference.
+    """
+    out = np.empty(qpos.size)
+    minus_gain = -gain
+    for k in range(qpos.size):
+        out[k] = cost[k] * (minus_gain * (qpos[k] - q_target[k]))
+    return out
 
 
 class ArmPostureTask(mink.PostureTask):
@@ -49,8 +63,15 @@ class ArmPostureTask(mink.PostureTask):
     def compute_qp_residual(
         self, configuration: mink.Configuration
     ) -> tuple[np.ndarray, np.ndarray, float]:
-        """(cost * J, cost * (-gain * e), lm_damping * |cost * gain * e|^2), as mink's Task."""
-        weighted_error = self.cost * (-self.gain * self.compute_error(configuration))
+        """(cost * J, cost * (-gain * e), lm_damping * |cost * gain * e|^2), as mink's Task
+        (the same object ``cost * J`` every call, until ``set_cost``).
+        """
+        if self._vector_space and self.target_q is not None:  # one compiled loop
+            weighted_error = _weighted_error(
+                configuration.data.qpos, self.target_q, self.cost, float(self.gain)
+            )
+        else:
+            weighted_error = self.cost * (-self.gain * self.compute_error(configuration))
         mu = self.lm_damping * float(weighted_error @ weighted_error) if self.lm_damping else 0.0
         return self._weighted_jacobian, weighted_error, mu
 

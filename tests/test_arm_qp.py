@@ -99,3 +99,24 @@ def test_the_controller_drops_collision_rows_without_changing_the_step(panda, mo
         np.testing.assert_allclose(x_kept, x_all, atol=1e-9)
         assert np.all(qp.G @ x_kept <= qp.h + 1e-12)
     assert dropped >= 100
+
+
+def test_the_objective_is_the_stacked_residuals_one_built_each_step(panda):
+    """The builder's ``H`` and ``c`` equal the formula on the tasks' residuals stacked
+    afresh, bit for bit, on every step of the bench stream: the posture task's constant
+    block, written once, is still right after a change of its cost (``set_cost``).
+    """
+    ctrl = QPController(panda)
+    builder, arm = ctrl.builder, panda.dof_sel
+    for k, twist in enumerate(stream(panda)[:300]):
+        if k == 150:
+            ctrl.posture_task.set_cost(ctrl.posture_task.cost * 3.0)
+        ctrl.step(twist, DT)
+        qp = builder.build(ctrl.configuration, DT)
+        parts = [task.compute_qp_residual(ctrl.configuration) for task in builder.tasks]
+        W = np.vstack([wj[:, arm] for wj, _, _ in parts])
+        e = np.concatenate([we for _, we, _ in parts])
+        H = W.T @ W
+        H[np.diag_indices_from(H)] += builder.damping + sum(mu for _, _, mu in parts)
+        np.testing.assert_array_equal(qp.H, H)
+        np.testing.assert_array_equal(qp.c, -(e @ W))

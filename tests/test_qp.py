@@ -290,7 +290,7 @@ def test_a_deep_copy_steps_as_the_original(panda):
     a buffer (numpy copies a view as a fresh array) and the addresses the compiled
     distance queries take must be made again: without that the copy's geom motion stood
     still and its certificate skipped pairs in range (or it measured the original's
-    configuration)."""
+    configuration, or its step read a frozen copy of the TCP pose)."""
     ctrl = QPController(panda)
     twists = stream(panda)
     for twist in twists[:540]:
@@ -300,6 +300,11 @@ def test_a_deep_copy_steps_as_the_original(panda):
     for twist in twists[540:620]:
         a, b = ctrl.step(twist, 1 / 60), twin.step(twist, 1 / 60)
         assert np.array_equal(ctrl.q, twin.q) and a.status is b.status
+        assert np.array_equal(a.q, b.q) and (a.pos_error, a.rot_error, a.limit_margin) == (
+            b.pos_error,
+            b.rot_error,
+            b.limit_margin,
+        )  # each measured on its own state
         pairs = [lim.active_pairs.tolist() for lim in ctrl.collision_limits]
         assert pairs == [lim.active_pairs.tolist() for lim in twin.collision_limits]
         G, h = collision_rows(ctrl.collision_limits, ctrl.configuration, 1 / 60)

@@ -6,18 +6,22 @@ from controller import load_robot
 from tasks import make_joint_limits, make_posture_task
 
 
-def test_posture_task_residual_equals_minks(panda):
+@pytest.mark.parametrize("lm_damping", [0.0, 0.3])
+def test_posture_task_residual_equals_minks(panda, lm_damping):
+    """Bit for bit (the weighted error is one compiled loop on the arms' plain joints)."""
     ours = make_posture_task(panda, cost=0.05, gain=0.7)
-    ref = mink.PostureTask(panda.model, cost=ours.cost.copy(), gain=0.7)
+    ours.lm_damping = lm_damping
+    ref = mink.PostureTask(panda.model, cost=ours.cost.copy(), gain=0.7, lm_damping=lm_damping)
     ref.set_target(panda.q_home)
     conf = mink.Configuration(panda.model)
     rng = np.random.default_rng(0)
-    for _ in range(3):
+    for _ in range(20):
         q = panda.q_home.copy()
         q[panda.qpos_idx] = rng.uniform(panda.q_min, panda.q_max)
+        q[7:] = rng.uniform(0.0, 0.04, 2)  # the fingers: no cost, no pull
         conf.update(q)
         for a, b in zip(ours.compute_qp_residual(conf), ref.compute_qp_residual(conf), strict=True):
-            np.testing.assert_allclose(a, b, atol=1e-15)
+            np.testing.assert_array_equal(a, b)
         H_ours, c_ours = ours.compute_qp_objective(conf)
         H_ref, c_ref = ref.compute_qp_objective(conf)
         np.testing.assert_allclose(H_ours, H_ref)
