@@ -577,10 +577,12 @@ class Controller(abc.ABC):
         self._qdot_prev = qdot_arm.copy()
         self._after_step(qdot)
         target = self.target
+        target_wxyz_xyz = np.empty(7)
         min_margin, vel_ratio, pos_error, rot_error = step_summary(
             self._qpos, self._qpos_arm, robot.q_min, robot.q_max, qdot, self._dof_arm,
             self._inv_v_max, target.p, target.quat, self._site_xpos, self._site_xmat,
             robot.tcp_site_id, self._quat_tcp, self._summary_scratch, self._margins,
+            target_wxyz_xyz,
         )  # fmt: skip
         limited: tuple[str, ...] = ()
         if min_margin < self.limit_tolerance:
@@ -598,7 +600,7 @@ class Controller(abc.ABC):
             q=self._qpos.copy(),
             qdot=qdot,
             status=status,
-            target_wxyz_xyz=np.concatenate((target.quat, target.p)),
+            target_wxyz_xyz=target_wxyz_xyz,
             cond=metrics.cond,
             sigma_min=metrics.sigma_min,
             manipulability=metrics.manipulability,

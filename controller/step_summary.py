@@ -25,26 +25,27 @@ from tasks.jit import (
     mju_subQuat,
 )
 
-SCRATCH = 10
-"""Floats of :func:`step_summary`'s scratch: the target's position (3) and quaternion
-(4), copied there contiguous, and the rotation vector between it and the TCP (3)."""
+SCRATCH = 3
+"""Floats of :func:`step_summary`'s scratch: the rotation vector between the target and
+the TCP."""
 
 
 @compiled(
     types.UniTuple(types.float64, 4)(
         VECTOR_IN, INDICES, VECTOR_IN, VECTOR_IN, VECTOR_IN, INDICES, VECTOR_IN, VECTOR_IN,
-        VECTOR_IN, MATRIX, MATRIX, types.int64, VECTOR, VECTOR, VECTOR,
+        VECTOR_IN, MATRIX, MATRIX, types.int64, VECTOR, VECTOR, VECTOR, VECTOR,
     )
 )  # fmt: skip
 def step_summary(
     qpos, qpos_idx, q_min, q_max, qdot, dof_idx, inv_v_max, target_p, target_quat,
-    site_xpos, site_xmat, site, quat_tcp, scratch, margins,
+    site_xpos, site_xmat, site, quat_tcp, scratch, margins, target_wxyz_xyz,
 ):  # fmt: skip
     """(smallest joint-limit margin [rad], max |qdot_i| / v_max_i, TCP-to-target distance
     [m], TCP-to-target angle [rad]) after a step.
 
-    Writes each arm joint's margin into ``margins`` (n,) and the TCP's orientation (wxyz)
-    into ``quat_tcp`` (4,); ``scratch``: :data:`SCRATCH` floats. The smallest and the
+    Writes each arm joint's margin into ``margins`` (n,), the TCP's orientation (wxyz)
+    into ``quat_tcp`` (4,) and the target as mink's ``wxyz_xyz`` into ``target_wxyz_xyz``
+    (7,); ``scratch``: :data:`SCRATCH` floats. The smallest and the
     largest are the first such, as Python's ``min`` and ``max`` of the lists pick them.
     """
     smallest = 0.0
@@ -58,12 +59,12 @@ def step_summary(
         r = abs(qdot[dof_idx[i]] * inv_v_max[i])
         if i == 0 or r > ratio:
             ratio = r
-    for k in range(3):
-        scratch[k] = target_p[k]
     for k in range(4):
-        scratch[3 + k] = target_quat[k]
-    at = scratch.ctypes.data
-    distance = mju_dist3(at, site_xpos.ctypes.data + site * 3 * 8)
+        target_wxyz_xyz[k] = target_quat[k]
+    for k in range(3):
+        target_wxyz_xyz[4 + k] = target_p[k]
+    at, rotvec = target_wxyz_xyz.ctypes.data, scratch.ctypes.data
+    distance = mju_dist3(at + 4 * 8, site_xpos.ctypes.data + site * 3 * 8)
     mju_mat2Quat(quat_tcp.ctypes.data, site_xmat.ctypes.data + site * 9 * 8)
-    mju_subQuat(at + 7 * 8, at + 3 * 8, quat_tcp.ctypes.data)
-    return smallest, ratio, distance, mju_norm3(at + 7 * 8)
+    mju_subQuat(rotvec, at, quat_tcp.ctypes.data)
+    return smallest, ratio, distance, mju_norm3(rotvec)

@@ -40,6 +40,7 @@ def test_the_compiled_summary_equals_the_formulas_to_the_last_bit(arm):
     q_min, q_max = robot.q_min, robot.q_max  # read-only arrays: taken as they are
     assert not q_min.flags.writeable
     quat_tcp, scratch, margins = np.empty(4), np.empty(SCRATCH), np.empty(n)
+    pose = np.empty(7)
     for k in range(300):
         data.qpos[:] = robot.q_home
         data.qpos[robot.qpos_idx] = rng.uniform(robot.q_min - 0.01, robot.q_max + 0.01)
@@ -55,9 +56,10 @@ def test_the_compiled_summary_equals_the_formulas_to_the_last_bit(arm):
         got = step_summary(
             data.qpos, qpos_idx, q_min, q_max, qdot, dof_idx, inv_v_max, target_p,
             target_quat, data.site_xpos, data.site_xmat, robot.tcp_site_id, quat_tcp,
-            scratch, margins,
+            scratch, margins, pose,
         )  # fmt: skip
         want_margins, *want, want_quat = formulas(robot, data, qdot, target_p, target_quat)
         assert got == tuple(want)
         np.testing.assert_array_equal(margins, want_margins)
         np.testing.assert_array_equal(quat_tcp, want_quat)
+        np.testing.assert_array_equal(pose, np.concatenate((target_quat, target_p)))
