@@ -53,8 +53,10 @@ class WebApp:
 
     def __init__(self, tmp_path, *args: str):
         self.log_path = tmp_path / "web.npz"
+        # The duration is a safety net (a test ends its session from the page): on a
+        # loaded machine (a full run beside two busy processes) 60 s ran out first.
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "teleop", "--web", "--port", "0", "--duration", "60",
+            [sys.executable, "-m", "teleop", "--web", "--port", "0", "--duration", "120",
              "--log", str(self.log_path), "--plot", str(tmp_path / "cond.png"), *args],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
