@@ -128,6 +128,13 @@ mj_kinematics = _c_function(_MUJOCO, "mj_kinematics", types.void(_ADDRESS, _ADDR
 """``mj_kinematics(m, d)``: the structs as addresses."""
 mj_comPos = _c_function(_MUJOCO, "mj_comPos", types.void(_ADDRESS, _ADDRESS))
 """``mj_comPos(m, d)``: the structs as addresses."""
+mj_integratePos = _c_function(
+    _MUJOCO, "mj_integratePos", types.void(_ADDRESS, _ADDRESS, _ADDRESS, types.float64)
+)
+"""``mj_integratePos(m, qpos, qvel, dt)``: the model, ``qpos`` (nq) and ``qvel`` (nv) as
+addresses."""
+mj_makeConstraint = _c_function(_MUJOCO, "mj_makeConstraint", types.void(_ADDRESS, _ADDRESS))
+"""``mj_makeConstraint(m, d)``: the structs as addresses."""
 mj_jacSite = _c_function(
     _MUJOCO, "mj_jacSite", types.void(_ADDRESS, _ADDRESS, _ADDRESS, _ADDRESS, types.intc)
 )
