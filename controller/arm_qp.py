@@ -185,6 +185,7 @@ class ArmQPBuilder:
             wj, we, mu_i = task.compute_qp_residual(configuration)
             if wj is not blocks[i]:  # a constant block (the posture task's) is copied once
                 W[r[i] : r[i + 1]] = wj[:, arm]
+                # Only a read-only array owning its data cannot change behind our back.
                 blocks[i] = None if wj.flags.writeable or wj.base is not None else wj
             e[r[i] : r[i + 1]] = we
             mu += mu_i

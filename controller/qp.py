@@ -289,7 +289,7 @@ class QPController(Controller):
             return False
         if self._collision_distance()[0] < math.inf:
             return False
-        return min(self._joint_margins(self._qpos).tolist()) >= (self.limit_tolerance)
+        return min(self._joint_margins(self._qpos).tolist()) >= self.limit_tolerance
 
     def _leaves_from_rest(self) -> bool:
         """Whether the step's command leads out of a singularity (the slowdown's look-ahead)

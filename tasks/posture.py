@@ -16,6 +16,8 @@ def _weighted_error(qpos, q_target, cost, gain):
     """``cost * (-gain * (qpos - q_target))`` elementwise in numpy's order (a new array):
     mink's weighted posture error where ``q - q*`` is a plain difference.
     """
+    if q_target.size != qpos.size or cost.size != qpos.size:
+        raise ValueError("the posture error takes qpos, a target and a cost of one size")
     out = np.empty(qpos.size)
     minus_gain = -gain
     for k in range(qpos.size):

@@ -4,6 +4,7 @@ import pytest
 
 from controller import load_robot
 from tasks import make_joint_limits, make_posture_task
+from tasks.posture import _weighted_error
 
 
 @pytest.mark.parametrize("lm_damping", [0.0, 0.3])
@@ -49,3 +50,11 @@ def test_posture_error_fast_path_equals_minks(name):
         conf.update(q)
         reference = mink.PostureTask.compute_error(task, conf)
         np.testing.assert_allclose(task.compute_error(conf), reference, atol=1e-12)
+
+
+def test_the_compiled_posture_error_refuses_arrays_of_other_sizes():
+    """No read past an array's end (compiled code does not check indices itself)."""
+    with pytest.raises(ValueError, match="one size"):
+        _weighted_error(np.zeros(9), np.zeros(7), np.zeros(9), 1.0)
+    with pytest.raises(ValueError, match="one size"):
+        _weighted_error(np.zeros(9), np.zeros(9), np.zeros(7), 1.0)
