@@ -84,14 +84,28 @@ def test_a_worker_that_dies_is_an_error_not_a_hang(tmp_path):
     )
 
 
-RAISING_SIGTERM_HANDLER = """
-import signal
+RAISING_HANDLER = """
+import os, signal, time
 from teleop.ab_workers import in_workers
 class Terminated(BaseException):  # as a teleop session's handler raises
     pass
 def on_sigterm(signum, frame):
     raise Terminated
 signal.signal(signal.SIGTERM, on_sigterm)
+"""
+
+
+def _run_with_a_raising_handler(script: str) -> subprocess.CompletedProcess:
+    """``script`` in a process whose SIGTERM handler raises; it must print "done"."""
+    r = subprocess.run(
+        [sys.executable, "-c", RAISING_HANDLER + script],
+        capture_output=True, text=True, timeout=60, env=ENV,
+    )  # fmt: skip
+    assert r.returncode == 0 and r.stdout.strip() == "done", r.stderr
+    return r
+
+
+MANY_POOLS = """
 for _ in range(40):
     with in_workers(lambda x: x * x, list(range(6)), range(6), 2) as results:
         assert sorted(square for _, square in results) == [0, 1, 4, 9, 16, 25]
@@ -103,22 +117,11 @@ def test_the_pool_ends_its_workers_whatever_sigterm_handler_they_inherit():
     """A process whose SIGTERM handler raises (a teleop session's, while it runs) hands
     it to the workers it forks. The pool's terminate must still end every worker (it had made
     them raise where the queue's lock was taken, and a full test run hung there)."""
-    r = subprocess.run(
-        [sys.executable, "-c", RAISING_SIGTERM_HANDLER],
-        capture_output=True, text=True, timeout=60, env=ENV,
-    )  # fmt: skip
-    assert r.returncode == 0 and r.stdout.strip() == "done", r.stderr
+    r = _run_with_a_raising_handler(MANY_POOLS)
     assert "Traceback" not in r.stderr  # no worker raised on its way out
 
 
 SIGTERM_BEFORE_THE_INITIALIZER = """
-import os, signal, time
-from teleop.ab_workers import in_workers
-class Terminated(BaseException):  # as a teleop session's handler raises
-    pass
-def on_sigterm(signum, frame):
-    raise Terminated
-signal.signal(signal.SIGTERM, on_sigterm)
 forks = []
 def slow_second_worker():  # the second worker is still starting when the pool ends
     if len(forks) == 2:
@@ -136,9 +139,5 @@ def test_a_worker_terminated_while_it_starts_still_ends():
     raising handler then raised inside the fork's hooks, the error was swallowed, the
     worker lived on and the pool waited for it forever (seen in a full test run).
     """
-    r = subprocess.run(
-        [sys.executable, "-c", SIGTERM_BEFORE_THE_INITIALIZER],
-        capture_output=True, text=True, timeout=30, env=ENV,
-    )  # fmt: skip
-    assert r.returncode == 0 and r.stdout.strip() == "done", r.stderr
+    r = _run_with_a_raising_handler(SIGTERM_BEFORE_THE_INITIALIZER)
     assert "Terminated" not in r.stderr  # the handler never ran in a worker
