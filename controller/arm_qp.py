@@ -24,7 +24,7 @@ import numpy as np
 from numba import types
 
 from tasks.collision import CollisionLimit, collision_rows
-from tasks.jit import INDICES, MATRIX, VECTOR, VECTOR_IN, compiled, maximum, minimum
+from tasks.jit import INDICES, VECTOR, VECTOR_IN, add_to_diagonal, compiled, maximum, minimum
 
 from .robot import Robot
 
@@ -89,13 +89,6 @@ def _intersect(lb, ub, lo, hi):
         new_lb = minimum(maximum(lb[i], lo[i]), ub[i])
         ub[i] = maximum(minimum(ub[i], hi[i]), new_lb)
         lb[i] = new_lb
-
-
-@compiled(types.void(MATRIX, types.float64))
-def _add_to_diagonal(H, mu):
-    """``H[i, i] += mu`` for every ``i``."""
-    for i in range(min(H.shape[0], H.shape[1])):
-        H[i, i] += mu
 
 
 class ArmQPBuilder:
@@ -190,7 +183,7 @@ class ArmQPBuilder:
             e[r[i] : r[i + 1]] = we
             mu += mu_i
         H = W.T @ W
-        _add_to_diagonal(H, mu)
+        add_to_diagonal(H, mu)
         c = -(e @ W)
         lb, ub = self.bounds(configuration, dt)
         G, h = self.rows(configuration, dt)

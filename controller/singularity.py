@@ -33,6 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import lapack
 
+from tasks.jit import add_to_diagonal
+
 from .exceptions import InvalidParameterError
 from .status import Status
 
@@ -109,7 +111,7 @@ def singularity_scale(
         # Damped inverse J^T (J J^T + eps I)^-1 (= V diag(s / (s^2 + eps)) U^T, finite at
         # the singularity), by one small solve instead of an SVD.
         jjt = jac @ jac.T
-        jjt.reshape(-1)[:: len(jjt) + 1] += LOOKAHEAD_DAMPING  # symmetric positive definite
+        add_to_diagonal(jjt, LOOKAHEAD_DAMPING)  # symmetric positive definite
         _, y, info = lapack.dposv(jjt, step)  # Cholesky
         dq = jac.T @ (y if info == 0 else np.linalg.solve(jjt, step))
         dq_norm = math.sqrt(dq @ dq)

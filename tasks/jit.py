@@ -112,6 +112,15 @@ def minimum(a, b):
     return a if a < b or a != a else b
 
 
+@compiled(types.void(MATRIX, types.float64))
+def add_to_diagonal(matrix, value):
+    """``matrix[i, i] += value`` for every ``i`` (numpy's in-place add on a strided view of
+    the diagonal cost 10 k instructions on a 7x7 matrix).
+    """
+    for i in range(min(matrix.shape[0], matrix.shape[1])):
+        matrix[i, i] += value
+
+
 _MUJOCO = _mujoco_library()
 _ADDRESS = types.intp
 """A pointer, as compiled code passes one: ``array.ctypes.data`` or a struct's ``_address``

@@ -69,3 +69,14 @@ def test_a_missing_c_library_says_how_to_fix_it(monkeypatch, tmp_path):
     monkeypatch.setattr(mujoco, "__path__", [str(tmp_path)])
     with pytest.raises(ImportError, match="reinstall mujoco"):
         jit._mujoco_library()
+
+
+def test_add_to_diagonal_equals_numpys_add_on_the_diagonal():
+    rng = np.random.default_rng(8)
+    for shape in [(7, 7), (6, 6), (3, 5), (5, 3)]:
+        matrix = rng.normal(size=shape)
+        value = float(rng.normal())
+        want = matrix.copy()
+        want[np.diag_indices(min(shape))] += value
+        jit.add_to_diagonal(matrix, value)
+        np.testing.assert_array_equal(matrix, want)
