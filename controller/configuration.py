@@ -1,5 +1,5 @@
-"""A ``mink.Configuration`` that computes each frame Jacobian once per configuration and
-integrates a velocity in one compiled call.
+"""A ``mink.Configuration`` that computes each frame Jacobian once per configuration (a
+site's in one compiled call) and integrates a velocity in one compiled call.
 """
 
 from __future__ import annotations
@@ -10,10 +10,13 @@ import numpy as np
 from numba import types
 
 from tasks.jit import (
+    MATRIX,
     VECTOR,
     compiled,
+    fmuladd,
     mj_comPos,
     mj_integratePos,
+    mj_jacSite,
     mj_kinematics,
     mj_makeConstraint,
 )
@@ -41,6 +44,32 @@ def _integrate(model, data, qpos, nv, constrained, qvel, dt):
     return True
 
 
+@compiled(types.void(types.intp, types.intp, types.intc, MATRIX, MATRIX, MATRIX))
+def _site_body_jacobian(model, data, site, site_xmat, scratch, out):
+    """The body Jacobian of ``site`` as mink computes it, into ``out`` (6, nv):
+    ``mj_jacSite`` into ``scratch`` (6, nv), then the product with the adjoint of the
+    site's inverse rotation, ``[[R^T, 0], [0, R^T]]``, as numpy's matmul computes it (each
+    entry a fused multiply-add over the six terms in order, the zero blocks' too: BLAS's
+    bits here, tested). ``model``, ``data``: the structs' addresses; ``site_xmat``: the
+    data's.
+    """
+    nv = scratch.shape[1]
+    if scratch.shape[0] != 6 or out.shape[0] != 6 or out.shape[1] != nv:
+        raise ValueError("the site Jacobian takes (6, nv) scratch and output arrays")
+    if not 0 <= site < site_xmat.shape[0]:
+        raise ValueError("no such site")
+    address = scratch.ctypes.data
+    mj_jacSite(model, data, address, address + 3 * nv * 8, site)
+    for block in range(2):
+        for i in range(3):
+            for j in range(nv):
+                total = 0.0
+                for k in range(6):
+                    a = site_xmat[site, (k % 3) * 3 + i] if k // 3 == block else 0.0
+                    total = fmuladd(a, scratch[k, j], total)
+                out[block * 3 + i, j] = total
+
+
 class CachedConfiguration(mink.Configuration):
     """``mink.Configuration`` whose frame Jacobians are cached until the next ``update``.
 
@@ -50,10 +79,13 @@ class CachedConfiguration(mink.Configuration):
 
     def __init__(self, model: mujoco.MjModel, q: np.ndarray | None = None):
         super().__init__(model, q)
-        self._make_addresses()
+        self._make_views()
+        self._jac_scratch = np.empty((6, model.nv))
 
-    def _make_addresses(self) -> None:
-        """The structs' addresses (a copy's are its own: made again on unpickling)."""
+    def _make_views(self) -> None:
+        """The structs' addresses and the view of the sites' frames (a copy's are its
+        own: made again on unpickling).
+        """
         self._addresses = (
             self.model._address,
             self.data._address,
@@ -61,11 +93,12 @@ class CachedConfiguration(mink.Configuration):
             self.model.nv,
             self.model.neq > 0,
         )
+        self._site_xmat = self.data.site_xmat
 
     def __setstate__(self, state: dict) -> None:
         # copy.deepcopy and pickle give the copy its own structs: their addresses again.
         self.__dict__.update(state)
-        self._make_addresses()
+        self._make_views()
 
     def update(self, q: np.ndarray | None = None) -> None:
         """Run forward kinematics and forget cached Jacobians."""
@@ -87,10 +120,18 @@ class CachedConfiguration(mink.Configuration):
         super().integrate_inplace(velocity, dt)
 
     def get_frame_jacobian(self, frame_name: str | int, frame_type: str) -> np.ndarray:
-        """Body Jacobian of a frame (see ``mink.Configuration``), cached."""
+        """Body Jacobian of a frame (see ``mink.Configuration``), cached; a site's from
+        one compiled call (the same numbers as mink's).
+        """
         key = (frame_name, frame_type)
         jac = self._jac_cache.get(key)
         if jac is None:
-            jac = super().get_frame_jacobian(frame_name, frame_type)
+            if frame_type == "site":
+                site = self._resolve_frame_id(frame_name, frame_type)  # mink's checks
+                jac = np.empty((6, self.model.nv))
+                model, data = self._addresses[:2]
+                _site_body_jacobian(model, data, site, self._site_xmat, self._jac_scratch, jac)
+            else:
+                jac = super().get_frame_jacobian(frame_name, frame_type)
             self._jac_cache[key] = jac
         return jac

@@ -1,4 +1,5 @@
-"""The cached, compiled ``mink.Configuration``: the same state as mink's own, bit for bit."""
+"""The cached, compiled ``mink.Configuration``: the same state and Jacobians as mink's own,
+bit for bit."""
 
 import copy
 
@@ -69,3 +70,38 @@ def test_a_copy_integrates_its_own_state(panda):
     np.testing.assert_array_equal(original.data.qpos, panda.q_home)
     original.integrate_inplace(v, 0.1)
     _same_state(original, twin)
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5e", "so_arm100"])
+def test_a_sites_body_jacobian_equals_minks_to_the_last_bit(name):
+    """300 random configurations: the compiled site Jacobian (``mj_jacSite`` and the
+    rotation's adjoint, summed as numpy's product sums) equals mink's; a body's goes
+    through mink's own path; an unknown site is mink's error."""
+    robot = load_robot(name)
+    ours, mink_cfg = CachedConfiguration(robot.model), mink.Configuration(robot.model)
+    rng = np.random.default_rng(3)
+    body = robot.model.body(robot.model.site_bodyid[robot.tcp_site_id]).name
+    for _ in range(300):
+        q = robot.q_home.copy()
+        q[robot.qpos_idx] = rng.uniform(robot.q_min, robot.q_max)
+        ours.update(q), mink_cfg.update(q)
+        for frame, kind in [(robot.tcp_site, "site"), (robot.tcp_site_id, "site"), (body, "body")]:
+            np.testing.assert_array_equal(
+                ours.get_frame_jacobian(frame, kind), mink_cfg.get_frame_jacobian(frame, kind)
+            )
+    with pytest.raises(mink.exceptions.InvalidFrame):
+        ours.get_frame_jacobian("no such site", "site")
+
+
+def test_a_copy_computes_its_own_jacobian(panda):
+    original = CachedConfiguration(panda.model, panda.q_home)
+    twin = copy.deepcopy(original)
+    twin.integrate_inplace(np.full(panda.model.nv, 0.5), 0.2)
+    reference = mink.Configuration(panda.model, twin.data.qpos.copy())
+    np.testing.assert_array_equal(
+        twin.get_frame_jacobian("tcp", "site"), reference.get_frame_jacobian("tcp", "site")
+    )
+    at_home = mink.Configuration(panda.model, panda.q_home)
+    np.testing.assert_array_equal(
+        original.get_frame_jacobian("tcp", "site"), at_home.get_frame_jacobian("tcp", "site")
+    )
