@@ -238,33 +238,25 @@ def test_hud_shows_the_status_and_metrics(xdisplay, tmp_path):
 
     if not shutil.which("ffmpeg"):
         pytest.skip("ffmpeg is needed to grab the screen")
+    from PIL import Image
+
     app = App(xdisplay, tmp_path)
     shot = tmp_path / "shot.png"
-    subprocess.run(
-        [
-            "ffmpeg",
-            "-loglevel",
-            "error",
-            "-y",
-            "-f",
-            "x11grab",
-            "-video_size",
-            "1280x800",
-            "-i",
-            xdisplay,
-            "-frames:v",
-            "1",
-            str(shot),
-        ],
-        check=True,
-        env=app.env,
-        timeout=30,
-    )
+    # Software rendering on a busy machine may not have drawn the first frame yet (a CI
+    # run grabbed an all-black screen 1.5 s after the window appeared): grab again, up to
+    # 10 s, until the HUD is there.
+    for _ in range(20):
+        subprocess.run(
+            ["ffmpeg", "-loglevel", "error", "-y", "-f", "x11grab", "-video_size", "1280x800",
+             "-i", xdisplay, "-frames:v", "1", str(shot)],
+            check=True, env=app.env, timeout=30,
+        )  # fmt: skip
+        img = np.asarray(Image.open(shot).convert("L"), dtype=float)
+        hud = img[5:230, 5:220]  # the HUD box: light text on a dark panel
+        if (hud > 200).mean() > 0.01:
+            break
+        time.sleep(0.5)
     app.xdo("key", "Escape")
     code, _, err = app.finish()
     assert code == 0, err
-    from PIL import Image
-
-    img = np.asarray(Image.open(shot).convert("L"), dtype=float)
-    hud = img[5:230, 5:220]  # the HUD box: light text on a dark panel
     assert (hud > 200).mean() > 0.01 and (hud < 80).mean() > 0.3
