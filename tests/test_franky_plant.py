@@ -74,10 +74,10 @@ def test_the_full_robot_check_runs_without_a_fault(tmp_path):
     result = run_check(host="127.0.0.15", out=tmp_path)
     assert result.exit_code == 0 and result.end_reason == "script end", result.end_reason
     late = result.late_packets / max(result.measured.samples, 1)
-    if late > 0.1:  # franky-sim and the session share this host's two cores
-        # Measured in a CI run 2.5x slower than usual: 13 % of the ticks late, the sim at
-        # 724 Hz, the judged command 1.08 a_max. The command's derivatives then measure the
-        # host's slips (a real FR3 stops on such a link); no verdict on them.
+    if late > 0.05:  # franky-sim and the session share this host's two cores
+        # Measured in CI runs 2.5x slower than usual: 13 % of the ticks late, the sim at
+        # 724 Hz, the judged command 1.08 a_max; 10 % late, 0.97 j_max. The command's
+        # derivatives then measure the host's slips (a real FR3 stops on such a link).
         pytest.skip(f"the host missed {late:.0%} of franky-sim's 1 kHz ticks: too slow to judge")
     assert result.ok and result.limits.ok, result.limits.lines()
     # Measured here: command at 0.80 a_max (franky's factor) and 0.61 j_max; margins
