@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import ipaddress
 import pathlib
+import select
 import subprocess
 import sys
 import tempfile
@@ -71,24 +72,55 @@ class Recording:
             return np.array(self.dq_d), np.array(self.fresh, dtype=bool)
 
 
-class FrankySim:
-    """A franky-sim server (MuJoCo, headless) on ``host``, recording every tick."""
+LOCKSTEP_WAIT_S = 0.05
+"""How long a lockstep tick waits for franky's packet [s]: far beyond a loaded host's
+slips (41 ms the longest tick measured on a host 3x slower than usual), short enough that
+a client gone quiet (its motion ended, or it died) only slows the simulator."""
 
-    def __init__(self, host: str = "127.0.0.1"):
+
+_UDP_SOCKET = "_FrankaServer__udp_socket"
+"""franky-sim's robot server keeps its UDP socket (franky's packets) private."""
+
+
+def wait_for_packets(robot_servers, timeout: float) -> None:
+    """Until every connected robot server's UDP socket has a packet to read, or
+    ``timeout`` [s].
+    """
+    socks = [s for s in (getattr(rs, _UDP_SOCKET) for rs in robot_servers) if s is not None]
+    if socks:
+        select.select(socks, [], [], timeout)
+
+
+class FrankySim:
+    """A franky-sim server (MuJoCo, headless) on ``host``, recording every tick.
+
+    It ticks at 1 kHz of wall time, as a real FR3 does. A host that cannot answer every
+    tick in time (no realtime kernel, a loaded machine) makes franky-sim repeat the last
+    packet, and the packets after it carry the slip. With ``lockstep`` each tick of a
+    motion first waits for franky's packet (up to ``LOCKSTEP_WAIT_S``), and the simulator
+    slows down instead: franky and the session run on the simulator's clock, so the
+    command they send, and every limit judged on it, is the one a host that kept up sends.
+    """
+
+    def __init__(self, host: str = "127.0.0.1", lockstep: bool = False):
         if franky_sim is None:
             raise TeleopIKError("the robot check needs franky-sim: pip install franky-sim")
         self.host = host
+        self.lockstep = lockstep
         self.recording = Recording()
         self._sim = None
         self._server = None
 
     def __enter__(self) -> FrankySim:
         recording = self.recording
+        lockstep = self.lockstep
 
         commanded = [np.full(7, np.nan), True]
 
         class _Recorder(franky_sim.SimulationServer):
             def run_once(self, realtime=True):
+                if lockstep and not np.isnan(commanded[0][0]):  # the last tick was in a motion
+                    wait_for_packets(self.robot_servers, LOCKSTEP_WAIT_S)
                 commanded[:] = [np.full(7, np.nan), True]  # no velocity motion this tick
                 super().run_once(realtime)
                 data = self.sim.robots[0].data
@@ -115,6 +147,13 @@ class FrankySim:
         arm.joint_velocity_control = velocity_control
         self._server = _Recorder(self._sim, hostname_candidates=[self.host])
         self._server.init()
+        if lockstep and not all(hasattr(rs, _UDP_SOCKET) for rs in self._server.robot_servers):
+            self.stop()
+            raise TeleopIKError(
+                f"this franky-sim has no {_UDP_SOCKET} to wait on, so it cannot run in "
+                "lockstep: pip install 'franky-sim==1.0.4' (the version it was written "
+                "against), or check in real time (--realtime)"
+            )
         self._server.run_async()
         return self
 
@@ -136,6 +175,13 @@ the command read 0.93-1.09 a_max judged on every packet, 0.88-0.90 skipping one 
 after each late one, 0.83-0.84 two, 0.82 three, 0.80-0.81 four (franky limits its
 command to 0.8; 4 % of the packets skipped). The slip spreads over the packets after a
 late one, not the command: a real arm on a realtime kernel has none."""
+
+
+MAX_LATE_SHARE = 0.05
+"""The most late ticks a check gives a verdict with. Measured on franky-sim in real time
+on a host 2.5x slower than usual: 10 % of the ticks late read 0.97 j_max judged, 13-15 %
+read 1.08-1.21 a_max (franky limits its command to 0.8 a_max; 1-3 % late on a quiet host
+read 0.80). A real arm stops on such a link (libfranka's communication check)."""
 
 
 def judged_packets(dq_d: np.ndarray, fresh: np.ndarray, settle: int = SETTLE_TICKS) -> np.ndarray:
@@ -170,17 +216,20 @@ def tcp_tracking_error_mm(robot: Robot, q_ref: np.ndarray, q_meas: np.ndarray) -
 
 
 def command_latency_ms(log, recording: Recording) -> float:
-    """Wall time from the first non-zero command sent to the first sampled motion [ms]
-    (both clocks are the system's monotonic clock).
+    """Time from the first non-zero command sent to the first sampled motion, on the
+    simulator's clock [ms] (the send is placed on it through the system's monotonic clock,
+    which both sides record): the same when the simulator runs slower than real time.
     """
     log_wall0 = float(log.meta["wall0_monotonic"])
-    wall, _, _, dq = recording.arrays()
+    wall, sim_t, _, dq = recording.arrays()
     moving = np.flatnonzero(np.abs(log.arrays["qdot"][:, :7]).max(axis=1) > 1e-3)
     if not len(moving):
         return float("nan")
     t_cmd = log_wall0 + log.arrays["wall"][moving[0]]
     after = (wall >= t_cmd) & (np.abs(dq).max(axis=1) > 1e-3)
-    return float(1000 * (wall[np.argmax(after)] - t_cmd)) if after.any() else float("nan")
+    if not after.any():
+        return float("nan")
+    return float(1000 * (sim_t[np.argmax(after)] - np.interp(t_cmd, wall, sim_t)))
 
 
 @dataclass(frozen=True)
@@ -205,6 +254,20 @@ class CheckResult:
     every_packet_acceleration_ratio: float = float("nan")
     """max |qddot| / a_max of franky's command with the packets after late ones included
     (``limits`` skips them: see ``SETTLE_TICKS``)."""
+    realtime_share: float = float("nan")
+    """The simulator's clock over the session as a share of wall time (1.0: real time)."""
+
+    @property
+    def late_share(self) -> float:
+        """The share of the simulator's ticks whose packet from franky came late."""
+        return self.late_packets / max(self.measured.samples, 1)
+
+    @property
+    def judgeable(self) -> bool:
+        """Whether the host kept up (``MAX_LATE_SHARE``): the command's derivatives then
+        measure the command, not the host's slips.
+        """
+        return self.late_share <= MAX_LATE_SHARE
 
     @property
     def ok(self) -> bool:
@@ -225,16 +288,18 @@ def run_check(
     script: str = "robot_check",
     out: pathlib.Path | None = None,
     tracking_threshold: float = 0.05,
+    lockstep: bool = True,
 ) -> CheckResult:
     """Run the scripted session on franky-sim and check what the simulator recorded.
 
-    The session ticks on franky-sim's clock (about 88 % of real time here) with the
-    app's tracking threshold for a real arm (0.05 rad, 0.1 s of lag allowed).
+    The session ticks on franky-sim's clock (about 88 % of real time here; slower on a
+    host that cannot keep up, in ``lockstep``: see :class:`FrankySim`) with the app's
+    tracking threshold for a real arm (0.05 rad, 0.1 s of lag allowed).
     """
     robot = load_robot("fr3")
     with tempfile.TemporaryDirectory() as tmp:
         folder = pathlib.Path(out or tmp)
-        with FrankySim(host) as sim:
+        with FrankySim(host, lockstep) as sim:
             time.sleep(0.2)
             wall0 = time.monotonic()
             # Its own process, as on a real arm (and no shared interpreter lock).
@@ -248,13 +313,15 @@ def run_check(
                 ],
                 capture_output=True,
                 text=True,
-                timeout=300,
+                timeout=600,
             ).returncode  # fmt: skip
             time.sleep(0.3)  # the stop motion settles
         log = load_log(folder / "check.npz")
     wall, sim_t, q, dq = sim.recording.arrays()
     start = max(0, int(np.searchsorted(wall, wall0)))
     t, q, dq = sim_t[start:], q[start:], dq[start:]
+    span = wall[-1] - wall[start] if len(t) > 1 else 0.0
+    realtime_share = float((t[-1] - t[0]) / span) if span > 0 else float("nan")
     dq_d, fresh = sim.recording.commanded()
     dq_d, fresh = dq_d[start:], fresh[start:]
     judged = judged_packets(dq_d, fresh)
@@ -274,6 +341,7 @@ def run_check(
         ticks=len(log),
         late_packets=int(np.count_nonzero(~sent)),
         every_packet_acceleration_ratio=every_packet.acceleration_ratio,
+        realtime_share=realtime_share,
     )
 
 
@@ -291,19 +359,47 @@ def loopback_host(text: str) -> str:
     return text
 
 
+def verdict(result: CheckResult) -> tuple[str, int]:
+    """The report's last line and the exit code: PASS 0, FAIL 1, or no verdict 3 when the
+    host missed too many of the simulator's ticks for the command's limits to mean
+    anything (a session that failed, or an arm out of its limits, still fails).
+    """
+    if result.ok:
+        return "PASS", 0
+    session_failed = result.exit_code != 0 or not (
+        result.measured.position_margin >= 0.0 and result.measured.velocity_margin >= 0.0
+    )
+    if result.judgeable or session_failed:
+        return "FAIL", 1
+    return (
+        f"NO VERDICT: the host missed {result.late_share:.0%} of the simulator's ticks (over "
+        f"{MAX_LATE_SHARE:.0%}), so the command's derivatives measure its slips: rerun with "
+        "lockstep (without --realtime), or with less running beside it",
+        3,
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the check and print the report; exit 1 if a limit was violated."""
+    """Run the check and print the report; exit 1 if a limit was violated, 3 if the host
+    was too slow to judge the command.
+    """
     p = argparse.ArgumentParser(prog="python -m teleop.robot_check", description=__doc__)
     p.add_argument(
         "--host", type=loopback_host, default="127.0.0.1", help="loopback address for franky-sim"
     )
     p.add_argument("--controller", choices=["qp", "dls"], default="qp")
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="tick at a real FR3's 1 kHz of wall time, without waiting for franky's packets "
+        "(shows whether this host keeps up; a verdict needs under 5 %% of the ticks late)",
+    )
     args = p.parse_args(argv)
     extra = () if args.controller == "qp" else (
         "--controller", "dls", "--allow-dls-on-robot", "--unsafe-no-limit-filter",
     )  # fmt: skip
     try:
-        result = run_check(args.host, extra)
+        result = run_check(args.host, extra, lockstep=not args.realtime)
     except OSError as e:  # franky-sim could not serve there (its port taken, no such address)
         print(
             f"robot_check: error: cannot serve franky-sim at {args.host}: {e} (another check or "
@@ -311,10 +407,15 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    except TeleopIKError as e:  # no franky-sim, or one that cannot run in lockstep
+        print(f"robot_check: error: {e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:  # the session stopped its arm and franky-sim was shut down
         print("robot_check: interrupted; no verdict", file=sys.stderr)
         return 130
-    print(f"\nRobot check ({args.controller}) on franky-sim at {args.host}: {result.ticks} ticks, "
+    pace = "in real time" if args.realtime else "in lockstep"
+    print(f"\nRobot check ({args.controller}) on franky-sim at {args.host}, {pace} (its clock at "
+          f"{result.realtime_share:.0%} of real time): {result.ticks} ticks, "
           f"exit {result.exit_code}, ended: {result.end_reason}")  # fmt: skip
     print("  franky's 1 kHz command (dq_d), against Franka's limits:")
     for line in result.limits.lines():
@@ -327,12 +428,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"  command-to-motion latency: {result.latency_ms:.1f} ms")
     print(
-        f"  simulator ticks without a new packet from franky: {result.late_packets} (the "
+        f"  simulator ticks without a new packet from franky: {result.late_packets} "
+        f"({result.late_share:.1%}; the "
         f"{SETTLE_TICKS} after each not judged; with them the command reads "
         f"{result.every_packet_acceleration_ratio:.3f} a_max: the host's timing slip)"
     )
-    print("PASS" if result.ok else "FAIL")
-    return 0 if result.ok else 1
+    word, code = verdict(result)
+    print(word)
+    return code
 
 
 if __name__ == "__main__":

@@ -47,6 +47,9 @@ def circle_check(tmp_path_factory):
 def test_qp_session_on_franky_sim_tracks_and_stays_in_the_limits(circle_check):
     result, out = circle_check
     assert result.exit_code == 0 and result.end_reason == "script end"
+    # In lockstep every tick of a motion waits for franky's packet, however slow the host
+    # (in real time 9-15 % of the ticks came late on a host 2.5-3x slower than usual).
+    assert result.late_share < 0.005, result.late_packets
     # franky's 1 kHz command (what a robot checks) inside every limit, and what franky-sim's
     # arm did, sampled at its 1 kHz loop: inside the position limits and the
     # position-dependent velocity limits.
@@ -73,21 +76,16 @@ def test_the_full_robot_check_runs_without_a_fault(tmp_path):
     asserted."""
     result = run_check(host="127.0.0.15", out=tmp_path)
     assert result.exit_code == 0 and result.end_reason == "script end", result.end_reason
-    late = result.late_packets / max(result.measured.samples, 1)
-    if late > 0.05:  # franky-sim and the session share this host's two cores
-        # Measured in CI runs 2.5x slower than usual: 13 % of the ticks late, the sim at
-        # 724 Hz, the judged command 1.08 a_max; 10 % late, 0.97 j_max. The command's
-        # derivatives then measure the host's slips (a real FR3 stops on such a link).
-        pytest.skip(f"the host missed {late:.0%} of franky-sim's 1 kHz ticks: too slow to judge")
+    assert result.late_share < 0.005, result.late_packets  # lockstep: no slips
     assert result.ok and result.limits.ok, result.limits.lines()
-    # Measured here: command at 0.80 a_max (franky's factor) and 0.61 j_max; margins
-    # +0.38 rad and +0.31 rad/s. The packets right after late ones (skipped above) read up
-    # to 1.16 a_max on a loaded host: a slip carries at most a few packets' change.
+    # Measured here: command at 0.80 a_max (franky's factor), also on every packet, and
+    # 0.61-0.69 j_max; margins +0.36-0.38 rad and +0.31-0.33 rad/s, also on a host 3x
+    # slower than usual, where the simulator ran at a third of real time.
     assert result.limits.acceleration_ratio < 0.9 and result.limits.jerk_ratio < 0.9
-    assert result.every_packet_acceleration_ratio < 2.0
+    assert result.every_packet_acceleration_ratio < 0.9
     assert result.measured.position_margin > 0.05 and result.measured.velocity_margin > 0.05
-    # Measured alone: RMS 0.65 mm, max 4.2 mm (before the feedback compared the reading
-    # with the newest reference: 6.9 mm, max 68 mm, and a fault at 0.05 rad).
+    # Measured alone: RMS 0.65-0.85 mm, max 4.2-5.9 mm (before the feedback compared the
+    # reading with the newest reference: 6.9 mm, max 68 mm, and a fault at 0.05 rad).
     assert result.tracking_rms_mm < 3.0 and result.tracking_max_mm < 20.0
 
 

@@ -3,8 +3,14 @@
 import socket
 import subprocess
 import sys
+import time
 
 import pytest
+
+from controller import TeleopIKError
+from teleop import robot_check
+from teleop.limit_check import LimitReport
+from teleop.robot_check import MAX_LATE_SHARE, CheckResult, FrankySim, verdict
 
 
 def run_check_cli(*args):
@@ -36,3 +42,64 @@ def test_a_taken_port_is_a_one_line_error():
     assert r.returncode == 2
     assert r.stderr.startswith("robot_check: error: cannot serve franky-sim at 127.0.0.3")
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def limit_report(acceleration_ratio=0.8, position_margin=0.3):
+    return LimitReport(
+        samples=10_000,
+        rate_hz=1000.0,
+        position_margin=position_margin,
+        velocity_margin=0.3,
+        acceleration_ratio=acceleration_ratio,
+        jerk_ratio=0.6,
+    )
+
+
+def check_result(late_packets, exit_code=0, limits=None, measured=None):
+    return CheckResult(
+        exit_code=exit_code,
+        end_reason="script end",
+        limits=limits or limit_report(),
+        measured=measured or limit_report(),
+        tracking_rms_mm=0.7,
+        tracking_max_mm=4.0,
+        latency_ms=3.0,
+        ticks=600,
+        late_packets=late_packets,
+    )
+
+
+@pytest.mark.parametrize(
+    ("result", "word", "code"),
+    [
+        (check_result(late_packets=1500), "PASS", 0),  # a pass is a pass, however slow
+        (check_result(late_packets=100, limits=limit_report(1.2)), "FAIL", 1),
+        (check_result(late_packets=1500, limits=limit_report(1.2)), "NO VERDICT", 3),
+        (check_result(late_packets=1500, exit_code=3, limits=limit_report(1.2)), "FAIL", 1),
+        (
+            check_result(1500, limits=limit_report(1.2), measured=limit_report(0.8, -0.01)),
+            "FAIL",
+            1,
+        ),
+    ],
+    ids=["pass-slow", "fail-judged", "slow-host", "session-failed", "arm-out-of-limits"],
+)
+def test_a_host_that_missed_ticks_gets_no_verdict_on_the_commands_limits(result, word, code):
+    line, exit_code = verdict(result)
+    assert line.startswith(word) and exit_code == code
+    assert result.judgeable == (result.late_share <= MAX_LATE_SHARE)
+    if code == 3:
+        assert "15% of the simulator's ticks" in line and "without --realtime" in line
+
+
+def test_a_franky_sim_that_cannot_wait_for_packets_refuses_lockstep(monkeypatch):
+    """The real franky-sim with the socket it waits on renamed away: a one-line error, the
+    server shut down (its port is free for the next one)."""
+    monkeypatch.setattr(robot_check, "_UDP_SOCKET", "_no_such_socket")
+    with pytest.raises(TeleopIKError, match="cannot run in lockstep.*--realtime"):
+        with FrankySim("127.0.0.18", lockstep=True):
+            pass
+    monkeypatch.undo()
+    with FrankySim("127.0.0.18", lockstep=True) as sim:
+        time.sleep(0.05)
+    assert len(sim.recording.arrays()[0]) > 0
