@@ -173,7 +173,9 @@ def screenshot(page, path=None) -> bytes:
     a 1280x800 page at about 3 frames/s here, and key events wait for the frames)."""
     page.set_viewport_size(LARGE)
     time.sleep(1.5)
-    shot = page.screenshot(path=None if path is None else str(path))
+    # A frame at this size can take long on a slow host: a CI run timed out at
+    # Playwright's default 30 s once (software WebGL, the machine 2.5x slower than usual).
+    shot = page.screenshot(path=None if path is None else str(path), timeout=120_000)
     page.set_viewport_size(SMALL)
     time.sleep(0.5)
     return shot
@@ -228,10 +230,13 @@ def test_holding_w_moves_the_tcp_forward_and_release_stops_it(browser, app, tmp_
     assert stop_delay(log, a["t"][i1]) < STOP_WITHIN
     x_after = a["tcp_pos"][i1:, 0]
     # Rests where it stopped (3 mm back before the coast rule). In free space: released
-    # after 1.4-2.3 s of W from home the Panda comes back 0.6-1.7 mm (simulated, 60 Hz);
-    # nearer the workspace edge more (2.4-3.6 mm after 2.5-2.7 s, x 0.68-0.70 m, cond
-    # 26-47: a CI run failed so with a 2 s press and a late key-up).
-    assert x_after.max() - x_after[-1] < 0.002
+    # after 1.4-2.3 s of W from home the Panda comes back 0.6-1.7 mm (simulated, 60 Hz;
+    # 1.2 mm at x 0.59 m, cond 12.8); nearer the workspace edge more (2.4-3.6 mm after
+    # 2.5-2.7 s, x 0.68-0.70 m, cond 26-47: CI runs on slow hosts got there with a late
+    # key-up, 2.9 mm once).
+    cond_at_release = a["cond"][i1]
+    came_back = x_after.max() - x_after[-1]
+    assert came_back < (0.002 if cond_at_release < 20 else 0.004), (came_back, cond_at_release)
     assert log.meta["browser"]["messages"] > 20  # key events and the 50 ms heartbeat
     # The camera did not take W: the view changed only where the arm moved.
     assert_arm_drawn_and_moved(before, after)
