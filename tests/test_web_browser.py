@@ -207,7 +207,10 @@ def test_holding_w_moves_the_tcp_forward_and_release_stops_it(browser, app, tmp_
     page = open_page(browser, web.url)
     before = settled_screenshot(page)
     page.keyboard.down("w")
-    time.sleep(1.5)  # inside the free workspace even if the key-up comes 0.8 s late (below)
+    # 1 s: inside the free workspace (cond < 20, x < 0.65 m) even if the key-up comes
+    # 1.3 s late. A full run beside a busy process: 1.23 s late for a 1.5 s press, the arm
+    # at x 0.70 m and cond 45 at the release, where the damped arm still rang for 0.5 s.
+    time.sleep(1.0)
     page.keyboard.up("w")
     time.sleep(1.0)
     after = screenshot(page, tmp_path / "page.png")
@@ -221,12 +224,15 @@ def test_holding_w_moves_the_tcp_forward_and_release_stops_it(browser, app, tmp_
     a = log.arrays
     w = held_mask(log, "w")
     i0, i1 = np.flatnonzero(w)[[0, -1]]
-    # Held about 1.5 s of wall time (software-rendering chromium on two busy cores delays
+    # Held about 1 s of wall time (software-rendering chromium on two busy cores delays
     # key events: measured up to 0.5 s late, a 2.51 s hold for a 2 s press, in a full
-    # suite run; on a machine 1.8x slower, 2.35 and 2.46 s for this 1.5 s press).
-    assert 1.0 <= a["wall"][i1] - a["wall"][i0] <= 3.0
+    # suite run; on a machine 1.8x slower, 2.35 and 2.46 s for a 1.5 s press, and 2.73 s
+    # beside a busy process).
+    assert 0.8 <= a["wall"][i1] - a["wall"][i0] <= 2.5
     dp = a["tcp_pos"][i1] - a["tcp_pos"][i0]
-    assert dp[0] > 0.15 and abs(dp[1]) < 0.02 and abs(dp[2]) < 0.02  # +x at 0.15 m/s
+    # +x at 0.15 m/s (measured 0.151 m/s over the hold's simulated time, the ramp in it).
+    assert dp[0] > 0.13 * (a["t"][i1] - a["t"][i0]) and dp[0] > 0.1, dp
+    assert abs(dp[1]) < 0.02 and abs(dp[2]) < 0.02
     assert stop_delay(log, a["t"][i1]) < STOP_WITHIN
     x_after = a["tcp_pos"][i1:, 0]
     # Rests where it stopped (3 mm back before the coast rule). In free space: released
