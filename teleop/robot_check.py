@@ -83,8 +83,8 @@ _UDP_SOCKET = "_FrankaServer__udp_socket"
 
 
 def wait_for_packets(robot_servers, timeout: float) -> None:
-    """Until every connected robot server's UDP socket has a packet to read, or
-    ``timeout`` [s].
+    """Until a connected robot server's UDP socket has a packet to read (the check
+    serves one arm), or ``timeout`` [s].
     """
     socks = [s for s in (getattr(rs, _UDP_SOCKET) for rs in robot_servers) if s is not None]
     if socks:
