@@ -270,16 +270,20 @@ class CheckResult:
         return self.late_share <= MAX_LATE_SHARE
 
     @property
-    def ok(self) -> bool:
-        """The session ended cleanly, the command passed every limit, and the arm stayed
-        inside the position and velocity limits.
+    def session_ok(self) -> bool:
+        """The session ended cleanly and the arm stayed inside the position and velocity
+        limits (neither depends on the host's timing).
         """
         return (
             self.exit_code == 0
-            and self.limits.ok
             and self.measured.position_margin >= 0.0
             and self.measured.velocity_margin >= 0.0
         )
+
+    @property
+    def ok(self) -> bool:
+        """The session was clean (``session_ok``) and the command passed every limit."""
+        return self.session_ok and self.limits.ok
 
 
 def run_check(
@@ -366,10 +370,7 @@ def verdict(result: CheckResult) -> tuple[str, int]:
     """
     if result.ok:
         return "PASS", 0
-    session_failed = result.exit_code != 0 or not (
-        result.measured.position_margin >= 0.0 and result.measured.velocity_margin >= 0.0
-    )
-    if result.judgeable or session_failed:
+    if result.judgeable or not result.session_ok:
         return "FAIL", 1
     return (
         f"NO VERDICT: the host missed {result.late_share:.0%} of the simulator's ticks (over "

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from teleop.robot_check import FrankySim
 from teleop.session_log import load_log
@@ -238,8 +239,6 @@ def test_hud_shows_the_status_and_metrics(xdisplay, tmp_path):
 
     if not shutil.which("ffmpeg"):
         pytest.skip("ffmpeg is needed to grab the screen")
-    from PIL import Image
-
     app = App(xdisplay, tmp_path)
     shot = tmp_path / "shot.png"
     # Software rendering on a busy machine may not have drawn the first frame yet (a CI
