@@ -24,7 +24,16 @@ import numpy as np
 from numba import types
 
 from tasks.collision import CollisionLimit, collision_rows
-from tasks.jit import INDICES, VECTOR, VECTOR_IN, add_to_diagonal, compiled, maximum, minimum
+from tasks.jit import (
+    INDICES,
+    MATRIX_IN,
+    VECTOR,
+    VECTOR_IN,
+    add_to_diagonal,
+    compiled,
+    maximum,
+    minimum,
+)
 
 from .robot import Robot
 
@@ -59,14 +68,32 @@ def without_implied_rows(qp: ArmQP) -> ArmQP:
     """
     if qp.G is None:
         return qp
-    centre = 0.5 * (qp.lb + qp.ub)
-    half = 0.5 * (qp.ub - qp.lb)
-    keep = qp.G @ centre + np.abs(qp.G) @ half > qp.h - IMPLIED_TOLERANCE
-    if keep.all():
+    keep = np.empty(len(qp.h), dtype=np.bool_)
+    kept = _binding_rows(qp.G, qp.h, qp.lb, qp.ub, IMPLIED_TOLERANCE, keep)
+    if kept == len(keep):
         return qp
-    if not keep.any():
+    if kept == 0:
         return ArmQP(qp.H, qp.c, qp.lb, qp.ub)
     return ArmQP(qp.H, qp.c, qp.lb, qp.ub, qp.G[keep], qp.h[keep])
+
+
+@compiled(types.intp(MATRIX_IN, VECTOR_IN, VECTOR_IN, VECTOR_IN, types.float64, types.boolean[::1]))
+def _binding_rows(G, h, lb, ub, tolerance, keep):
+    """:func:`without_implied_rows`' test into ``keep`` (True: row ``i`` can come within
+    ``tolerance`` of ``h_i`` on the box), returning how many rows it keeps. Each row's
+    largest value is summed joint by joint (numpy's two matrix products on a few rows
+    and seven joints cost about 70 k instructions a collision step).
+    """
+    kept = 0
+    for i in range(G.shape[0]):
+        top = 0.0
+        for j in range(G.shape[1]):
+            centre = 0.5 * (lb[j] + ub[j])
+            half = 0.5 * (ub[j] - lb[j])
+            top += G[i, j] * centre + abs(G[i, j]) * half
+        keep[i] = top > h[i] - tolerance
+        kept += keep[i]
+    return kept
 
 
 @compiled(types.void(VECTOR_IN, INDICES, VECTOR, VECTOR, VECTOR, VECTOR, VECTOR, VECTOR))

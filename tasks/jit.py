@@ -98,6 +98,8 @@ INDICES = types.int64[::1]
 """Contiguous int64 indices (qpos or dof addresses)."""
 MATRIX = types.float64[:, ::1]
 """A C-ordered float64 matrix."""
+MATRIX_IN = types.Array(types.float64, 2, "A", readonly=True)
+"""A float64 matrix a compiled loop only reads, any layout (a column selection's view)."""
 
 
 @compiled("f8(f8, f8)")
