@@ -31,9 +31,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lapack
+from numba import types
 
-from tasks.jit import add_to_diagonal
+from tasks.jit import MATRIX_IN, VECTOR, VECTOR_IN, compiled
 
 from .exceptions import InvalidParameterError
 from .status import Status
@@ -104,20 +104,11 @@ def singularity_scale(
     """
     if cond <= params.lower:
         return 1.0, Status.TRACKING
-    norm = math.sqrt(twist @ twist)
     moving_toward = carried_in
-    if norm > 0.0 and not moving_toward:
-        step = (params.lookahead / norm) * twist
-        # Damped inverse J^T (J J^T + eps I)^-1 (= V diag(s / (s^2 + eps)) U^T, finite at
-        # the singularity), by one small solve instead of an SVD.
-        jjt = jac @ jac.T
-        add_to_diagonal(jjt, LOOKAHEAD_DAMPING)  # symmetric positive definite
-        _, y, info = lapack.dposv(jjt, step)  # Cholesky
-        dq = jac.T @ (y if info == 0 else np.linalg.solve(jjt, step))
-        dq_norm = math.sqrt(dq @ dq)
-        if dq_norm > params.max_lookahead_joint_step:
-            dq *= params.max_lookahead_joint_step / dq_norm
-        moving_toward = cond_after(dq) > (cond if cond_now is None else cond_now)
+    if not moving_toward:
+        dq = np.empty(jac.shape[1])
+        if _lookahead_step(jac, twist, params.lookahead, params.max_lookahead_joint_step, dq):
+            moving_toward = cond_after(dq) > (cond if cond_now is None else cond_now)
     upper = params.hard_stop if moving_toward else params.hard_stop * params.leaving_multiplier
     if cond >= upper and moving_toward:
         return 0.0, Status.HALTED_AT_SINGULARITY
@@ -126,3 +117,74 @@ def singularity_scale(
         scale = max(scale, params.min_leaving_scale)
     status = Status.DECELERATING_TOWARD_SINGULARITY if moving_toward else Status.LEAVING_SINGULARITY
     return scale, status
+
+
+@compiled(types.boolean(MATRIX_IN, VECTOR_IN, types.float64, types.float64, VECTOR))
+def _lookahead_step(jac, twist, length, max_joint_step, dq):
+    """The look-ahead's joint step into ``dq`` [rad], for a command ``twist``: the damped
+    inverse ``J^T (J J^T + eps I)^-1`` (``eps = LOOKAHEAD_DAMPING``; ``V diag(s / (s^2 +
+    eps)) U^T``, finite at the singularity) of the step of ``length`` [m or rad] along
+    it, by a Cholesky solve of the 6x6 system instead of an SVD, capped at
+    ``max_joint_step`` [rad]. False (``dq`` not written) for a zero command. Through
+    numpy and LAPACK's bindings the same arithmetic cost about 60 k instructions a step.
+    """
+    m, n = jac.shape
+    squared = 0.0
+    for i in range(m):
+        squared += twist[i] * twist[i]
+    if not squared > 0.0:
+        return False
+    scale = length / math.sqrt(squared)
+    a = np.empty((m, m))  # J J^T + eps I, then its Cholesky factor (lower)
+    for i in range(m):
+        for j in range(i + 1):
+            total = 0.0
+            for k in range(n):
+                total += jac[i, k] * jac[j, k]
+            a[i, j] = total
+            a[j, i] = total
+        a[i, i] += LOOKAHEAD_DAMPING
+    full = a.copy()  # for a plain solve if the factorisation breaks down
+    y = np.empty(m)
+    for i in range(m):
+        y[i] = scale * twist[i]
+    step = y.copy()
+    definite = True
+    for j in range(m):
+        pivot = a[j, j]
+        for k in range(j):
+            pivot -= a[j, k] * a[j, k]
+        if not pivot > 0.0:
+            definite = False
+            break
+        a[j, j] = math.sqrt(pivot)
+        for i in range(j + 1, m):
+            total = a[i, j]
+            for k in range(j):
+                total -= a[i, k] * a[j, k]
+            a[i, j] = total / a[j, j]
+    if definite:
+        for i in range(m):  # L z = step, then L^T y = z
+            total = y[i]
+            for k in range(i):
+                total -= a[i, k] * y[k]
+            y[i] = total / a[i, i]
+        for i in range(m - 1, -1, -1):
+            total = y[i]
+            for k in range(i + 1, m):
+                total -= a[k, i] * y[k]
+            y[i] = total / a[i, i]
+    else:  # not positive definite in floating point (NaN in the Jacobian)
+        y = np.linalg.solve(full, step)
+    squared = 0.0
+    for k in range(n):
+        total = 0.0
+        for i in range(m):
+            total += jac[i, k] * y[i]
+        dq[k] = total
+        squared += total * total
+    norm = math.sqrt(squared)
+    if norm > max_joint_step:
+        for k in range(n):
+            dq[k] *= max_joint_step / norm
+    return True

@@ -15,7 +15,10 @@ bindings' own structs (``_address``), the same function the bindings call. The
 conditioning metrics and the singularity look-ahead (``controller.kinematics``) call
 MuJoCo's kinematics and scipy's LAPACK ``dgesvd`` the same way (a look-ahead through the
 bindings, f2py and numpy's copies: 92 k instructions; compiled: 71 k, most of it LAPACK's
-own work on the 6x7 SVD, about 38 k).
+own work on the 6x7 SVD, about 38 k). So are the look-ahead's damped-inverse step
+(``controller.singularity``: 59 -> 17 k a call through numpy's products and f2py's
+``dposv``) and the presolve's test of which collision rows the bounds imply
+(``controller.arm_qp``: about 70 -> 20 k a collision step).
 """
 
 from __future__ import annotations

@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from controller import DLSController, InvalidParameterError, QPController, Status
-from controller.singularity import SingularityParams, singularity_scale
+from controller.singularity import (
+    LOOKAHEAD_DAMPING,
+    SingularityParams,
+    _lookahead_step,
+    singularity_scale,
+)
 from teleop.scenarios import random_session
 
 DT = 1 / 60
@@ -42,6 +47,41 @@ def test_where_both_signs_leave_neither_halts():
     for sign in (1.0, -1.0):
         s, st = singularity_scale(jac, 450, sign * np.eye(6)[5], p, symmetric)
         assert st is Status.LEAVING_SINGULARITY and s > 0.0
+
+
+def _damped_inverse_step(jac, step, cap):
+    """``V diag(s / (s^2 + eps)) U^T step`` by numpy's SVD, capped at ``cap`` [rad]."""
+    U, sv, Vt = np.linalg.svd(jac, full_matrices=False)
+    dq = Vt.T @ ((sv / (sv**2 + LOOKAHEAD_DAMPING)) * (U.T @ step))
+    norm = np.linalg.norm(dq)
+    return dq * min(1.0, cap / norm)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_lookahead_step_is_the_damped_inverse_of_the_command(seed):
+    """The compiled step equals the damped inverse computed through an SVD: on a random
+    Jacobian, on one a singular value 1e-4 from rank loss (the cap binds) and on a
+    rank-deficient one (the damping keeps it finite).
+    """
+    rng = np.random.default_rng(seed)
+    U, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    V, _ = np.linalg.qr(rng.normal(size=(7, 7)))
+    for sv in ([2.0, 1.5, 1.0, 0.8, 0.5, 0.3], [2.0, 1.5, 1.0, 0.8, 0.5, 1e-4], [1.0] * 5 + [0.0]):
+        jac = U @ np.diag(sv) @ V[:6]
+        twist = rng.normal(size=6)
+        for length, cap in ((0.01, 0.05), (0.01, 10.0)):
+            dq = np.full(7, np.nan)
+            assert _lookahead_step(jac, twist, length, cap, dq)
+            step = length * twist / np.linalg.norm(twist)
+            expected = _damped_inverse_step(jac, step, cap)
+            np.testing.assert_allclose(dq, expected, rtol=1e-9, atol=1e-12)
+            assert np.linalg.norm(dq) <= cap * (1 + 1e-12)
+
+
+def test_a_zero_command_has_no_lookahead_step():
+    dq = np.full(7, 7.0)
+    assert not _lookahead_step(np.ones((6, 7)), np.zeros(6), 0.01, 0.05, dq)
+    assert np.all(dq == 7.0)  # not written
 
 
 def test_thresholds_are_validated():
