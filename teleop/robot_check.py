@@ -14,6 +14,7 @@ import argparse
 import ipaddress
 import pathlib
 import select
+import socket
 import subprocess
 import sys
 import tempfile
@@ -31,6 +32,7 @@ from .session_log import load_log
 
 try:
     import franky_sim
+    from franky_sim.franka_server import NonBlockingReceiver
     from franky_sim.mujoco_simulator import MujocoSimulator
 except ImportError:
     franky_sim = None
@@ -80,6 +82,53 @@ a client gone quiet (its motion ended, or it died) only slows the simulator."""
 
 _UDP_SOCKET = "_FrankaServer__udp_socket"
 """franky-sim's robot server keeps its UDP socket (franky's packets) private."""
+_UDP_STATE = (
+    "_FrankaServer__client_udp_port",
+    _UDP_SOCKET,
+    "_FrankaServer__udp_receiver",
+    "_FrankaServer__message_id",
+)
+"""What franky-sim's ``_setup_udp_connection`` sets when franky connects (1.0.4)."""
+_GRIPPER_SERVER = "_FrankaRobotServer__gripper_server"
+"""An arm's gripper server (franky's ``Gripper``, port 1338; None without a hand)."""
+
+
+def udp_servers(robot_servers) -> list:
+    """franky-sim's servers that open a UDP socket when franky connects: each arm's and
+    its gripper's (refused if either is not where the check looks for it).
+    """
+    servers = []
+    for rs in robot_servers:
+        if not hasattr(rs, _GRIPPER_SERVER):
+            raise AttributeError(_GRIPPER_SERVER)
+        gripper = getattr(rs, _GRIPPER_SERVER)
+        servers += [rs] if gripper is None else [rs, gripper]
+    for server in servers:
+        for name in _UDP_STATE:
+            if not hasattr(server, name):
+                raise AttributeError(name)
+    return servers
+
+
+def bind_udp_to_host(robot_server, host: str) -> None:
+    """Make a franky-sim server (an arm's or a hand's) open its UDP socket on ``host``
+    when franky connects.
+
+    franky-sim (1.0.4) binds it to every interface (``0.0.0.0``, a free port), and it
+    reads a command from any sender. This sets what its ``_setup_udp_connection`` sets,
+    with the socket bound to ``host`` (the loopback address its TCP listener has): the
+    state goes out from there, and franky answers there.
+    """
+
+    def setup_udp_connection(network_udp_port: int) -> None:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind((host, 0))
+        sock.setblocking(False)
+        state = (network_udp_port, sock, NonBlockingReceiver(sock), 0)
+        for name, value in zip(_UDP_STATE, state, strict=True):
+            setattr(robot_server, name, value)
+
+    robot_server._setup_udp_connection = setup_udp_connection
 
 
 def wait_for_packets(robot_servers, timeout: float) -> None:
@@ -100,6 +149,8 @@ class FrankySim:
     motion first waits for franky's packet (up to ``LOCKSTEP_WAIT_S``), and the simulator
     slows down instead: franky and the session run on the simulator's clock, so the
     command they send, and every limit judged on it, is the one a host that kept up sends.
+    Its TCP listeners (the arm's, the hand's) and the UDP sockets franky's packets come to
+    are all on ``host``.
     """
 
     def __init__(self, host: str = "127.0.0.1", lockstep: bool = False):
@@ -147,13 +198,18 @@ class FrankySim:
         arm.joint_velocity_control = velocity_control
         self._server = _Recorder(self._sim, hostname_candidates=[self.host])
         self._server.init()
-        if lockstep and not all(hasattr(rs, _UDP_SOCKET) for rs in self._server.robot_servers):
+        try:
+            servers = udp_servers(self._server.robot_servers)
+        except AttributeError:
             self.stop()
             raise TeleopIKError(
-                f"this franky-sim has no {_UDP_SOCKET} to wait on, so it cannot run in "
-                "lockstep: pip install 'franky-sim==1.0.4' (the version it was written "
-                "against), or check in real time (--realtime)"
-            )
+                "this franky-sim keeps franky's UDP sockets where the check can neither "
+                f"bind them to {self.host} (they would take packets from any interface) "
+                "nor wait on them in lockstep: pip install 'franky-sim==1.0.4' (the "
+                "version it was written against)"
+            ) from None
+        for server in servers:
+            bind_udp_to_host(server, self.host)
         self._server.run_async()
         return self
 
@@ -408,7 +464,7 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
-    except TeleopIKError as e:  # no franky-sim, or one that cannot run in lockstep
+    except TeleopIKError as e:  # no franky-sim, or one whose UDP socket it cannot reach
         print(f"robot_check: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # the session stopped its arm and franky-sim was shut down

@@ -5,6 +5,8 @@ import subprocess
 import sys
 import time
 
+import franky
+import numpy as np
 import pytest
 
 from controller import TeleopIKError
@@ -92,14 +94,46 @@ def test_a_host_that_missed_ticks_gets_no_verdict_on_the_commands_limits(result,
         assert "15% of the simulator's ticks" in line and "without --realtime" in line
 
 
-def test_a_franky_sim_that_cannot_wait_for_packets_refuses_lockstep(monkeypatch):
-    """The real franky-sim with the socket it waits on renamed away: a one-line error, the
-    server shut down (its port is free for the next one)."""
-    monkeypatch.setattr(robot_check, "_UDP_SOCKET", "_no_such_socket")
-    with pytest.raises(TeleopIKError, match="cannot run in lockstep.*--realtime"):
-        with FrankySim("127.0.0.18", lockstep=True):
-            pass
+def test_a_franky_sim_whose_udp_socket_cannot_be_reached_is_refused(monkeypatch):
+    """The real franky-sim with its UDP socket renamed away: a one-line error, the server
+    shut down (its port is free for the next one)."""
+    monkeypatch.setattr(robot_check, "_UDP_STATE", ("_no_such_socket",))
+    for lockstep in (True, False):
+        with pytest.raises(TeleopIKError, match="neither bind them to 127.0.0.18.*1.0.4"):
+            with FrankySim("127.0.0.18", lockstep=lockstep):
+                pass
     monkeypatch.undo()
     with FrankySim("127.0.0.18", lockstep=True) as sim:
         time.sleep(0.05)
     assert len(sim.recording.arrays()[0]) > 0
+
+
+def test_a_franky_sim_whose_hand_server_is_elsewhere_is_refused(monkeypatch):
+    """The arm's hand server (franky's Gripper, its own UDP socket) not where the check
+    looks for it: refused before anything serves franky."""
+    monkeypatch.setattr(robot_check, "_GRIPPER_SERVER", "_no_hand_server")
+    with pytest.raises(TeleopIKError, match="neither bind them to 127.0.0.18"):
+        with FrankySim("127.0.0.18"):
+            pass
+
+
+def test_franky_s_udp_sockets_are_on_the_loopback_host_while_it_flies():
+    """franky-sim opens them for every interface; the check's arm and hand sockets are on
+    its host, and franky reads the state and moves the arm through them."""
+    host = "127.0.0.19"
+    with FrankySim(host) as sim:
+        robot = franky.Robot(host, realtime_config=franky.RealtimeConfig.Ignore)
+        gripper = franky.Gripper(host)
+        (arm,) = sim._server.robot_servers
+        hand = getattr(arm, robot_check._GRIPPER_SERVER)
+        for server in (arm, hand):
+            address, port = getattr(server, robot_check._UDP_SOCKET).getsockname()
+            assert address == host and port > 0
+        q0 = np.array(robot.current_joint_state.position)
+        robot.relative_dynamics_factor = 0.1
+        robot.move(franky.JointMotion((q0 + [0, 0, 0, 0, 0, 0, 0.1]).tolist()))
+        q1 = np.array(robot.current_joint_state.position)
+        width = gripper.width
+    # Joint 7 0.1 rad on (franky-sim's servo leaves it 0.013 short: measured), the rest held.
+    assert 0.07 < q1[6] - q0[6] < 0.12 and np.abs(q1[:6] - q0[:6]).max() < 0.01
+    assert 0.0 <= width <= 0.08  # the hand's state came through its socket
