@@ -93,24 +93,23 @@ _GRIPPER_SERVER = "_FrankaRobotServer__gripper_server"
 """An arm's gripper server (franky's ``Gripper``, port 1338; None without a hand)."""
 
 
-def udp_servers(robot_servers) -> list:
+def udp_servers(robot_servers) -> list | None:
     """franky-sim's servers that open a UDP socket when franky connects: each arm's and
-    its gripper's (refused if either is not where the check looks for it).
+    its gripper's (None if one of them, or a field its UDP setup writes, is not where the
+    check looks for it).
     """
     servers = []
     for rs in robot_servers:
         if not hasattr(rs, _GRIPPER_SERVER):
-            raise AttributeError(_GRIPPER_SERVER)
+            return None
         gripper = getattr(rs, _GRIPPER_SERVER)
         servers += [rs] if gripper is None else [rs, gripper]
-    for server in servers:
-        for name in _UDP_STATE:
-            if not hasattr(server, name):
-                raise AttributeError(name)
+    if not all(hasattr(server, name) for server in servers for name in _UDP_STATE):
+        return None
     return servers
 
 
-def bind_udp_to_host(robot_server, host: str) -> None:
+def bind_udp_to_host(server, host: str) -> None:
     """Make a franky-sim server (an arm's or a hand's) open its UDP socket on ``host``
     when franky connects.
 
@@ -126,9 +125,9 @@ def bind_udp_to_host(robot_server, host: str) -> None:
         sock.setblocking(False)
         state = (network_udp_port, sock, NonBlockingReceiver(sock), 0)
         for name, value in zip(_UDP_STATE, state, strict=True):
-            setattr(robot_server, name, value)
+            setattr(server, name, value)
 
-    robot_server._setup_udp_connection = setup_udp_connection
+    server._setup_udp_connection = setup_udp_connection
 
 
 def wait_for_packets(robot_servers, timeout: float) -> None:
@@ -198,16 +197,15 @@ class FrankySim:
         arm.joint_velocity_control = velocity_control
         self._server = _Recorder(self._sim, hostname_candidates=[self.host])
         self._server.init()
-        try:
-            servers = udp_servers(self._server.robot_servers)
-        except AttributeError:
+        servers = udp_servers(self._server.robot_servers)
+        if servers is None:
             self.stop()
             raise TeleopIKError(
                 "this franky-sim keeps franky's UDP sockets where the check can neither "
                 f"bind them to {self.host} (they would take packets from any interface) "
                 "nor wait on them in lockstep: pip install 'franky-sim==1.0.4' (the "
                 "version it was written against)"
-            ) from None
+            )
         for server in servers:
             bind_udp_to_host(server, self.host)
         self._server.run_async()
