@@ -17,6 +17,17 @@ warnings.filterwarnings("ignore", message="Converted matrix")
 warnings.filterwarnings("ignore", message="The default value of raise_error")
 
 
+@pytest.fixture(autouse=True)
+def _no_realtime_scheduling_left_behind():
+    """Fail a test that leaves the test process's thread real-time (libfranka makes the
+    thread running a motion SCHED_FIFO 99 where it may): every process started after it
+    would inherit that, and a busy one then starves the machine. Put back for the rest."""
+    yield
+    if hasattr(os, "sched_getscheduler") and os.sched_getscheduler(0) != os.SCHED_OTHER:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        pytest.fail("this test left the test process on a real-time scheduler")
+
+
 @pytest.fixture(scope="session")
 def panda():
     from controller import load_robot

@@ -1,11 +1,12 @@
 """``python -m teleop.robot_check``'s command line (the check itself: test_franky_plant)."""
 
+import json
+import select
 import socket
 import subprocess
 import sys
 import time
 
-import franky
 import numpy as np
 import pytest
 
@@ -117,23 +118,50 @@ def test_a_franky_sim_whose_hand_server_is_elsewhere_is_refused(monkeypatch):
             pass
 
 
+FRANKY_CLIENT = """
+import json, sys
+import franky
+host = sys.argv[1]
+robot = franky.Robot(host, realtime_config=franky.RealtimeConfig.Ignore)
+gripper = franky.Gripper(host)
+q0 = list(robot.current_joint_state.position)
+robot.relative_dynamics_factor = 0.1
+robot.move(franky.JointMotion(q0[:6] + [q0[6] + 0.1]))
+q1 = list(robot.current_joint_state.position)
+print(json.dumps({"q0": q0, "q1": q1, "width": gripper.width}), flush=True)
+sys.stdin.read()  # connected until the test has looked at the sockets
+"""
+"""franky moving joint 7 and reading the hand, in a process of its own: libfranka makes
+the thread that runs a motion SCHED_FIFO 99 where it can (as root), and every process
+started from that thread after it would inherit that (a software-WebGL browser spinning
+at FIFO 99 starved a whole CI run)."""
+
+
 def test_franky_s_udp_sockets_are_on_the_loopback_host_while_it_flies():
     """franky-sim opens them for every interface; the check's arm and hand sockets are on
     its host, and franky reads the state and moves the arm through them."""
     host = "127.0.0.19"
     with FrankySim(host) as sim:
-        robot = franky.Robot(host, realtime_config=franky.RealtimeConfig.Ignore)
-        gripper = franky.Gripper(host)
-        (arm,) = sim._server.robot_servers
-        hand = getattr(arm, robot_check._GRIPPER_SERVER)
-        for server in (arm, hand):
-            address, port = getattr(server, robot_check._UDP_SOCKET).getsockname()
-            assert address == host and port > 0
-        q0 = np.array(robot.current_joint_state.position)
-        robot.relative_dynamics_factor = 0.1
-        robot.move(franky.JointMotion((q0 + [0, 0, 0, 0, 0, 0, 0.1]).tolist()))
-        q1 = np.array(robot.current_joint_state.position)
-        width = gripper.width
+        client = subprocess.Popen(
+            [sys.executable, "-c", FRANKY_CLIENT, host],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            ready, _, _ = select.select([client.stdout], [], [], 60.0)
+            line = client.stdout.readline() if ready else ""
+            assert line, client.stderr.read() if client.poll() is not None else "no reply"
+            (arm,) = sim._server.robot_servers
+            hand = getattr(arm, robot_check._GRIPPER_SERVER)
+            addresses = [getattr(s, robot_check._UDP_SOCKET).getsockname() for s in (arm, hand)]
+        finally:
+            client.stdin.close()
+            client.wait(timeout=30)
+    assert all(address == host and port > 0 for address, port in addresses), addresses
+    moved = json.loads(line)
+    q0, q1 = np.array(moved["q0"]), np.array(moved["q1"])
     # Joint 7 0.1 rad on (franky-sim's servo leaves it 0.013 short: measured), the rest held.
     assert 0.07 < q1[6] - q0[6] < 0.12 and np.abs(q1[:6] - q0[:6]).max() < 0.01
-    assert 0.0 <= width <= 0.08  # the hand's state came through its socket
+    assert 0.0 <= moved["width"] <= 0.08  # the hand's state came through its socket
