@@ -22,7 +22,7 @@ from .exceptions import InvalidCommandError, InvalidParameterError
 from .kinematics import JacobianMetrics, SvdScratch, cond_after, jacobian_metrics, tcp_jacobian
 from .result import StepResult
 from .robot import Robot
-from .singularity import SingularityParams, singularity_scale
+from .singularity import SingularityParams, singularity_scale, twist_in_frame
 from .status import Status
 from .step_summary import SCRATCH, step_summary
 from .underactuated import remove_components, unavailable_rotation_axes
@@ -425,7 +425,7 @@ class Controller(abc.ABC):
         cond = metrics.cond
         stop = self._stopping_displacement(dt)
         carried_in = False
-        if stop.any():
+        if stop is not None:
             cond_stop = self._cond_after(stop)
             carried_in = cond_stop > metrics.cond
             cond = max(cond, cond_stop)
@@ -433,7 +433,8 @@ class Controller(abc.ABC):
             return 1.0, None
         twist_jac = twist
         if R_world_jac is not None:  # express the command in the Jacobian's frame
-            twist_jac = (twist.reshape(2, 3) @ R_world_jac).reshape(6)  # R^T v, R^T w
+            twist_jac = np.empty(6)
+            twist_in_frame(twist, R_world_jac, twist_jac)  # R^T v, R^T w
         return singularity_scale(
             jac,
             cond,
@@ -444,9 +445,12 @@ class Controller(abc.ABC):
             carried_in=carried_in,
         )
 
-    def _stopping_displacement(self, dt: float) -> np.ndarray:
-        """Arm displacement [rad] before the arm can be at rest: one step by default."""
-        return self._qdot_prev * dt
+    def _stopping_displacement(self, dt: float) -> np.ndarray | None:
+        """Arm displacement [rad] before the arm can be at rest: one step by default
+        (None: at rest).
+        """
+        stop = self._qdot_prev * dt
+        return stop if stop.any() else None
 
     def _make_views(self) -> None:
         """The views of the state (the configuration's and the look-ahead's scratch) and

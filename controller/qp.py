@@ -37,7 +37,7 @@ import mink
 import numpy as np
 from mink import SE3
 
-from tasks.acceleration_limit import AccelerationLimit, brake
+from tasks.acceleration_limit import AccelerationLimit, brake, braking_displacement
 from tasks.collision import make_collision_limits
 from tasks.limits import make_joint_limits
 from tasks.posture import make_posture_task
@@ -316,12 +316,14 @@ class QPController(Controller):
             t += max(np.linalg.norm(ramped[:3]) / a_lin, np.linalg.norm(ramped[3:]) / a_ang)
         return 2.0 * t + COAST_MARGIN
 
-    def _stopping_displacement(self, dt: float) -> np.ndarray:
-        """Braking distance at the acceleration limits, plus one step of latency [rad]."""
-        v = self._qdot_prev
+    def _stopping_displacement(self, dt: float) -> np.ndarray | None:
+        """Braking distance at the acceleration limits, plus one step of latency [rad]
+        (None: at rest).
+        """
         if self.acceleration_limit is None:
-            return v * dt
-        return v * np.abs(v) / self._two_a_max + v * dt
+            return super()._stopping_displacement(dt)
+        stop = np.empty(len(self._qdot_prev))
+        return stop if braking_displacement(self._qdot_prev, self._two_a_max, dt, stop) else None
 
     def _collision_distance(self) -> tuple[float, float]:
         distance, minimum = float("inf"), 0.0

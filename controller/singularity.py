@@ -188,3 +188,17 @@ def _lookahead_step(jac, twist, length, max_joint_step, dq):
         for k in range(n):
             dq[k] *= max_joint_step / norm
     return True
+
+
+@compiled(types.void(VECTOR_IN, MATRIX_IN, VECTOR))
+def twist_in_frame(twist, R, out):
+    """``twist`` [v; w] (world axes) in the frame whose axes are ``R``'s columns, ``R^T v``
+    and ``R^T w``, into ``out`` (for the look-ahead's direction; numpy's product cost
+    12 k instructions a step).
+    """
+    for k in range(2):
+        for j in range(3):
+            total = 0.0
+            for i in range(3):
+                total += twist[3 * k + i] * R[i, j]
+            out[3 * k + j] = total

@@ -266,6 +266,21 @@ class AccelerationLimit(mink.Limit):
         return mink.Constraint(G=G, h=np.concatenate([hi, -lo]))
 
 
+@compiled(types.boolean(VECTOR_IN, VECTOR_IN, types.float64, VECTOR))
+def braking_displacement(v, two_a_max, dt, out):
+    """How far each joint goes before it can be at rest [rad], into ``out``: its braking
+    distance at ``a_max`` from ``v`` [rad/s] (``two_a_max`` = 2 a_max) plus one step of
+    ``dt`` [s] of latency, ``v |v| / (2 a_max) + v dt`` in numpy's operations and order
+    (the same floats; the numpy expression cost 20 k instructions a step, its ``any()``
+    10 k). True if any joint moves.
+    """
+    moving = False
+    for i in range(v.shape[0]):
+        out[i] = v[i] * abs(v[i]) / two_a_max[i] + v[i] * dt
+        moving = moving or out[i] != 0.0
+    return moving
+
+
 def brake(qdot_arm: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
     """Velocity after one step of full braking [rad/s]: |v| reduced by a_max dt, to 0."""
     return np.sign(qdot_arm) * np.maximum(np.abs(qdot_arm) - a_max * dt, 0.0)

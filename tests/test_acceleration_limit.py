@@ -8,6 +8,7 @@ from controller import QPController, load_robot
 from tasks.acceleration_limit import (
     AccelerationLimit,
     brake,
+    braking_displacement,
     braking_speed,
     profile_velocity_bounds,
 )
@@ -194,3 +195,22 @@ class Joints:
     def __init__(self, qpos):
         self.data = self
         self.qpos = qpos
+
+
+def test_the_braking_displacement_is_numpys_formula_bit_for_bit():
+    """``v |v| / (2 a_max) + v dt`` compiled: the same floats as numpy's expression on
+    random speeds (both signs, tiny and large), True exactly when one joint moves.
+    """
+    rng = np.random.default_rng(0)
+    two_a_max = 2.0 * rng.uniform(1.0, 20.0, 7)
+    for scale in (1e-9, 1e-3, 1.0, 10.0):
+        v = scale * rng.normal(size=7)
+        out = np.full(7, np.nan)
+        assert braking_displacement(v, two_a_max, 1 / 60, out)
+        np.testing.assert_array_equal(out, v * np.abs(v) / two_a_max + v * (1 / 60))
+    out = np.full(7, np.nan)
+    assert not braking_displacement(np.zeros(7), two_a_max, 1 / 60, out)
+    assert np.all(out == 0.0)
+    v = np.zeros(7)
+    v[3] = np.nan  # a NaN moves (numpy's any() counts it too)
+    assert braking_displacement(v, two_a_max, 1 / 60, out)

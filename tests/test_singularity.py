@@ -13,6 +13,7 @@ from controller.singularity import (
     SingularityParams,
     _lookahead_step,
     singularity_scale,
+    twist_in_frame,
 )
 from teleop.scenarios import random_session
 
@@ -82,6 +83,17 @@ def test_a_zero_command_has_no_lookahead_step():
     dq = np.full(7, 7.0)
     assert not _lookahead_step(np.ones((6, 7)), np.zeros(6), 0.01, 0.05, dq)
     assert np.all(dq == 7.0)  # not written
+
+
+def test_the_twist_in_a_frame_is_r_transpose_on_both_parts():
+    rng = np.random.default_rng(1)
+    R, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    twist = rng.normal(size=6)
+    out = np.empty(6)
+    twist_in_frame(twist, R, out)
+    np.testing.assert_allclose(out, np.concatenate([R.T @ twist[:3], R.T @ twist[3:]]), atol=1e-15)
+    twist_in_frame(twist, np.asfortranarray(R), out)  # any layout (a view of a matrix)
+    np.testing.assert_allclose(out[:3], R.T @ twist[:3], atol=1e-15)
 
 
 def test_thresholds_are_validated():
