@@ -15,10 +15,12 @@ bindings' own structs (``_address``), the same function the bindings call. The
 conditioning metrics and the singularity look-ahead (``controller.kinematics``) call
 MuJoCo's kinematics and scipy's LAPACK ``dgesvd`` the same way (a look-ahead through the
 bindings, f2py and numpy's copies: 92 k instructions; compiled: 71 k, most of it LAPACK's
-own work on the 6x7 SVD, about 38 k). So are the look-ahead's damped-inverse step
-(``controller.singularity``: 59 -> 17 k a call through numpy's products and f2py's
-``dposv``) and the presolve's test of which collision rows the bounds imply
-(``controller.arm_qp``: about 70 -> 20 k a collision step).
+own work on the 6x7 SVD, about 38 k). So are the rest of the look-ahead's arithmetic
+(``controller.singularity``: its damped-inverse step, 59 -> 17 k a call through numpy's
+products and f2py's ``dposv``, and the command in the Jacobian's frame;
+``tasks.acceleration_limit.braking_displacement``: the stopping displacement, 30 -> 7 k)
+and the presolve's test of which collision rows the bounds imply (``controller.arm_qp``:
+about 70 -> 20 k a collision step).
 """
 
 from __future__ import annotations
