@@ -144,38 +144,36 @@ def _lookahead_step(jac, twist, length, max_joint_step, dq):
             a[i, j] = total
             a[j, i] = total
         a[i, i] += LOOKAHEAD_DAMPING
-    full = a.copy()  # for a plain solve if the factorisation breaks down
     y = np.empty(m)
     for i in range(m):
         y[i] = scale * twist[i]
-    step = y.copy()
-    definite = True
     for j in range(m):
         pivot = a[j, j]
         for k in range(j):
             pivot -= a[j, k] * a[j, k]
         if not pivot > 0.0:
-            definite = False
-            break
+            # Only a NaN or inf in the Jacobian does this (J J^T is positive semidefinite
+            # and eps I is added): the step is NaN, as numpy's solve gave it, and cond
+            # along it is not above cond now.
+            for k in range(n):
+                dq[k] = math.nan
+            return True
         a[j, j] = math.sqrt(pivot)
         for i in range(j + 1, m):
             total = a[i, j]
             for k in range(j):
                 total -= a[i, k] * a[j, k]
             a[i, j] = total / a[j, j]
-    if definite:
-        for i in range(m):  # L z = step, then L^T y = z
-            total = y[i]
-            for k in range(i):
-                total -= a[i, k] * y[k]
-            y[i] = total / a[i, i]
-        for i in range(m - 1, -1, -1):
-            total = y[i]
-            for k in range(i + 1, m):
-                total -= a[k, i] * y[k]
-            y[i] = total / a[i, i]
-    else:  # not positive definite in floating point (NaN in the Jacobian)
-        y = np.linalg.solve(full, step)
+    for i in range(m):  # L z = step, then L^T y = z
+        total = y[i]
+        for k in range(i):
+            total -= a[i, k] * y[k]
+        y[i] = total / a[i, i]
+    for i in range(m - 1, -1, -1):
+        total = y[i]
+        for k in range(i + 1, m):
+            total -= a[k, i] * y[k]
+        y[i] = total / a[i, i]
     squared = 0.0
     for k in range(n):
         total = 0.0

@@ -85,6 +85,14 @@ def test_a_zero_command_has_no_lookahead_step():
     assert np.all(dq == 7.0)  # not written
 
 
+def test_a_jacobian_with_nan_gives_a_nan_step_not_an_error():
+    jac = np.ones((6, 7))
+    jac[2, 3] = np.nan
+    dq = np.zeros(7)
+    assert _lookahead_step(jac, np.ones(6), 0.01, 0.05, dq)
+    assert np.isnan(dq).all()
+
+
 def test_the_twist_in_a_frame_is_r_transpose_on_both_parts():
     rng = np.random.default_rng(1)
     R, _ = np.linalg.qr(rng.normal(size=(3, 3)))
