@@ -213,16 +213,32 @@ PLAIN_DAMPING = 0.05**2
 """The QP's default damping: as ``leaving_damping``, the step is the plain rule's."""
 
 
+UR5E_AT_THE_HARD_STOP = np.array(
+    [-2.0990772725775364, -0.9146846184955174, 0.5591325425300465, -5.402843751147828,
+     -0.01668407468726968, 0.0]
+)  # fmt: skip
+"""Where random session seed 0 brings the UR5e to rest under the plain rule (149.3 s in,
+wrist_2 near 0: cond at the hard stop; wrist_3 turned off its limit, which plays no part).
+A configuration, not a replay of the session: 9,000 steps near a singularity diverge
+with the last bits of BLAS's sums, which differ between CPUs (on an AMD EPYC the replay
+came to rest elsewhere, at wrist_3's limit). Perturbed by up to 1e-6 rad, the three tests
+below give the same outcome, with the same margins to a few thousandths of cond."""
+
+
 def _stuck_at_the_hard_stop(ur5e):
-    """UR5e, random session seed 0 under the plain rule, 153.9 s in: at rest on the hard
-    stop with the keys commanding -z, which the look-ahead finds leads out; the damped QP's
-    step went a hair deeper, the next step was carried in and halted, and so on (148 halts
-    in that session, measured)."""
+    """The UR5e at rest on the hard stop with the keys commanding -z, which the look-ahead
+    finds leads out, under the plain rule: the damped QP's step goes a hair deeper, the
+    next step is carried in and halted, and so on (ten steps from rest into that cycle,
+    ending halted, at rest again)."""
     plain = QPController(ur5e, leaving_damping=PLAIN_DAMPING)
-    plain.reset(ur5e.q_home)
-    for tick in random_session(60.0, ur5e, 0).ticks[:9241]:
-        plain.step(tick.twist if tick.fresh else None, DT)
-    return plain, np.array([0.0, 0.0, -0.15, 0.0, 0.0, 0.0])
+    plain.reset(UR5E_AT_THE_HARD_STOP)
+    leave = np.array([0.0, 0.0, -0.15, 0.0, 0.0, 0.0])
+    statuses = [plain.step(leave, DT).status for _ in range(10)]
+    assert statuses[-2:] == [Status.LEAVING_SINGULARITY, Status.HALTED_AT_SINGULARITY]
+    hard = ur5e.spec.singularity.hard_stop
+    assert np.linalg.cond(plain.tcp_jacobian()) >= hard  # on the hard stop
+    assert np.abs(plain.qdot_arm).max() < 1e-9  # at rest
+    return plain, leave
 
 
 def _with_the_registry_rule(plain, ur5e):
